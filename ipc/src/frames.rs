@@ -1,0 +1,162 @@
+//! Frame definitions. Field units are SI unless the name says otherwise.
+
+use crate::N_MTA;
+
+/// Validity flags of a [`SensorFrame`] (bit set = the field holds a fresh, valid value).
+pub mod sensor_valid {
+    /// Gradiometer linear accelerations `y_l` (eq. 9).
+    pub const GRAD_LINEAR: u32 = 1 << 0;
+    /// Gradiometer angular accelerations `y_a` (eq. 9).
+    pub const GRAD_ANGULAR: u32 = 1 << 1;
+    /// A new GPS fix arrived in this frame (eq. 10); `gps_time` is its time tag.
+    pub const GPS: u32 = 1 << 2;
+    /// The active star tracker delivered a quaternion (eq. 11).
+    pub const STU: u32 = 1 << 3;
+}
+
+/// What the plant's sensors deliver at `t_i` (paper eq. 9-12).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SensorFrame {
+    /// Frame number i.
+    pub frame: u64,
+    /// Sim time t_i = i T since the scenario epoch, s.
+    pub time: f64,
+    /// Bit set of [`sensor_valid`] flags.
+    pub valid: u32,
+    /// Active star tracker unit (0 = A, 1 = B; cold redundancy).
+    pub stu_unit: u32,
+    /// Gradiometer linear acceleration y_l, body axes, m/s^2 (mean over the past frame).
+    pub grad_linear: [f64; 3],
+    /// Gradiometer angular acceleration y_a, body axes, rad/s^2 (mean over the past frame).
+    pub grad_angular: [f64; 3],
+    /// GPS position y_r, J2000, m (held between fixes).
+    pub gps_position: [f64; 3],
+    /// GPS velocity y_v, J2000, m/s (held between fixes).
+    pub gps_velocity: [f64; 3],
+    /// Time tag of the GPS fix (sim time at which it was sampled), s.
+    pub gps_time: f64,
+    /// Star tracker quaternion Q_S (body to J2000), scalar first `[w, x, y, z]`.
+    pub stu_quaternion: [f64; 4],
+}
+
+/// Controller modes carried in [`CommandFrame::mode`].
+pub mod mode {
+    /// Open loop: the ITA holds a constant thrust, the MTAs are idle.
+    pub const OPEN_LOOP: u32 = 0;
+    /// Closed-loop drag-free and attitude control.
+    pub const DFAC: u32 = 1;
+    /// Safe mode: ITA at its last good value, MTAs zero.
+    pub const SAFE: u32 = 2;
+}
+
+/// What the controller commands for `[t_i, t_{i+1})` (paper eq. 8, 25).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct CommandFrame {
+    /// Frame number i of the sensor frame this answers.
+    pub frame: u64,
+    /// Sim time t_i, s.
+    pub time: f64,
+    /// ITA thrust command u_t, N.
+    pub ita_thrust: f64,
+    /// MTA thrust commands u_m, N (each unidirectional, >= 0).
+    pub mta_thrust: [f64; N_MTA],
+    /// Controller mode, one of [`mode`].
+    pub mode: u32,
+    /// Health flags raised by the controller in this frame (bit set, defined by `tasks`).
+    pub health: u32,
+}
+
+/// Truth from the plant for verification; the controller never sees it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct TruthFrame {
+    /// Frame number i.
+    pub frame: u64,
+    /// Sim time t_i, s.
+    pub time: f64,
+    /// COM position r, J2000, m (at t_i).
+    pub position: [f64; 3],
+    /// COM velocity v, J2000, m/s (at t_i).
+    pub velocity: [f64; 3],
+    /// Attitude quaternion Q body to J2000, scalar first (at t_i).
+    pub attitude: [f64; 4],
+    /// Inertial angular rate omega, body axes, rad/s (at t_i).
+    pub omega: [f64; 3],
+    /// Residual non-gravitational COM acceleration a, LORF axes, m/s^2, mean over the past
+    /// frame (eq. 5; TABLE 1 variable a).
+    pub accel_lorf: [f64; 3],
+    /// Angular acceleration omega_dot, body axes, rad/s^2, mean over the past frame
+    /// (TABLE 1 variable omega_dot).
+    pub omega_dot: [f64; 3],
+    /// Rate with respect to LORF, Delta omega, body axes, rad/s (at t_i; TABLE 1).
+    pub delta_omega: [f64; 3],
+    /// Attitude with respect to LORF, Euler angles q of eq. 3 (roll, pitch, yaw), rad.
+    pub euler: [f64; 3],
+    /// Aerodynamic drag force, LORF axes, N, mean over the past frame.
+    pub drag_lorf: [f64; 3],
+    /// Total disturbance torque (aero + gravity gradient + magnetic), body, N m, frame mean.
+    pub disturbance_torque: [f64; 3],
+    /// Atmospheric density at t_i including the variability multiplier, kg/m^3.
+    pub density: f64,
+    /// Geodetic altitude at t_i, m.
+    pub altitude: f64,
+    /// Orbit rate omega_O of eq. 4 at t_i, rad/s.
+    pub orbit_rate: f64,
+    /// Thrust the ITA actually delivered over the past frame (after limits and noise), N.
+    pub ita_actual: f64,
+    /// Thrusts the MTAs actually delivered over the past frame, N.
+    pub mta_actual: [f64; N_MTA],
+}
+
+/// Byte views of the frames, for hashing and binary logs.
+///
+/// Sound because every frame is `#[repr(C)]`, `Copy`, made only of `u64`, `u32` (in pairs)
+/// and `f64`, so it has no padding bytes (checked below at compile time).
+pub trait AsBytes: Copy {
+    /// The frame's bytes in memory order (native endianness).
+    fn as_bytes(&self) -> &[u8];
+}
+
+macro_rules! pod {
+    ($t:ty, $size:expr) => {
+        const _: () = assert!(core::mem::size_of::<$t>() == $size);
+        const _: () = assert!(core::mem::align_of::<$t>() == 8);
+        impl AsBytes for $t {
+            fn as_bytes(&self) -> &[u8] {
+                // SAFETY: `$t` is repr(C), Copy, has no padding (size asserted above equals the
+                // sum of its field sizes) and no pointers, so all its bytes are initialised.
+                unsafe {
+                    core::slice::from_raw_parts(
+                        (self as *const $t).cast::<u8>(),
+                        core::mem::size_of::<$t>(),
+                    )
+                }
+            }
+        }
+    };
+}
+
+// Sizes are the sums of the field sizes: any padding would make them larger.
+pod!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32);
+pod!(CommandFrame, 8 + 8 + 8 + 8 * N_MTA + 4 + 4);
+pod!(TruthFrame, 8 + 8 + 24 + 24 + 32 + 24 * 7 + 8 * 4 + 8 * N_MTA);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn byte_view_covers_whole_frame_and_changes_with_last_field() {
+        let before = CommandFrame::default();
+        let mut after = before;
+        after.health = 1;
+        assert_eq!(after.as_bytes().len(), core::mem::size_of::<CommandFrame>());
+        assert_ne!(before.as_bytes(), after.as_bytes());
+        let mut t = TruthFrame::default();
+        let t0 = t;
+        t.mta_actual[N_MTA - 1] = 1.0;
+        assert_ne!(t0.as_bytes(), t.as_bytes());
+    }
+}

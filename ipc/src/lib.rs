@@ -1,0 +1,24 @@
+//! The interface between the plant and the DFAC: fixed-size `#[repr(C)]` frames.
+//!
+//! These frames are the only thing `sim` and `tasks` share (ARCHITECTURE.md, dependency
+//! direction). They are plain-old-data so that they can later cross process boundaries
+//! zero-copy over iceoryx2 shared memory: no pointers, no padding holes (every struct is laid
+//! out with 8-byte fields, or 4-byte fields in pairs, and its size is checked at compile time),
+//! and a byte view that is stable for hashing and logs.
+//!
+//! Frame `i` is at sim time `t_i = i T`, `T = 0.1 s`. `SensorFrame i` holds what the sensors
+//! deliver at `t_i`; the controller answers with `CommandFrame i`, held by the plant over
+//! `[t_i, t_{i+1})` (zero-order hold); the plant then produces `SensorFrame i+1` and the
+//! `TruthFrame i+1` that the controller never sees.
+#![no_std]
+#![deny(missing_docs)]
+
+mod frames;
+
+pub use frames::*;
+
+/// DFAC time unit T of the paper, in seconds (10 Hz).
+pub const FRAME_PERIOD_S: f64 = 0.1;
+
+/// Number of micro-thruster assemblies (MTA) on the spacecraft.
+pub const N_MTA: usize = 8;

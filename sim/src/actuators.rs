@@ -1,0 +1,215 @@
+//! Actuators of eq. 8: the ion thruster assembly (ITA) and eight micro-thrusters (MTA).
+//!
+//! MTA geometry (our design; the paper's MTAs never flew): two rings of four thrusters at
+//! x = +-arm, radius rho, azimuths 0, 90, 180, 270 deg about x. Each thrust points radially
+//! inward, canted by `cant` towards the tangential direction, positive sense on the front ring
+//! and negative on the rear. Inward radial thrusts give lateral force and (through the arm)
+//! pitch and yaw; the cant gives roll. By symmetry equal thrusts on all eight cancel exactly, so
+//! the all-ones vector spans part of the null space of B_m: a strictly positive null-space
+//! vector, which with rank 5 makes every wrench reachable with non-negative thrusts.
+
+use nalgebra::{SMatrix, Vector3};
+
+use crate::config::{ItaConfig, MtaConfig};
+use crate::noise::White;
+use crate::rng::Streams;
+use dfac_ipc::{FRAME_PERIOD_S, N_MTA};
+
+/// One thruster: where it acts and which way it pushes (body axes, unit vector).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Thruster {
+    /// Point of application, m.
+    pub position: Vector3<f64>,
+    /// Unit direction of the force on the spacecraft.
+    pub direction: Vector3<f64>,
+}
+
+impl Thruster {
+    /// Torque about the COM per newton of thrust.
+    pub fn torque_per_newton(&self) -> Vector3<f64> {
+        self.position.cross(&self.direction)
+    }
+}
+
+/// The eight MTAs.
+#[derive(Clone, Debug)]
+pub struct MtaGeometry {
+    /// Thrusters, front ring first (azimuth 0, 90, 180, 270 deg), then rear.
+    pub thrusters: [Thruster; N_MTA],
+}
+
+impl MtaGeometry {
+    /// The two-ring design from its scenario parameters.
+    pub fn new(cfg: &MtaConfig) -> Self {
+        let cant = cfg.cant_deg.to_radians();
+        let mut thrusters = [Thruster {
+            position: Vector3::zeros(),
+            direction: Vector3::x(),
+        }; N_MTA];
+        for (k, t) in thrusters.iter_mut().enumerate() {
+            let (x, sense) = if k < 4 { (cfg.arm_m, 1.0) } else { (-cfg.arm_m, -1.0) };
+            let az = (k % 4) as f64 * std::f64::consts::FRAC_PI_2;
+            let (s, c) = az.sin_cos();
+            let e_r = Vector3::new(0.0, c, s);
+            let e_t = Vector3::new(0.0, -s, c);
+            t.position = Vector3::new(x, 0.0, 0.0) + cfg.radius_m * e_r;
+            t.direction = -cant.cos() * e_r + sense * cant.sin() * e_t;
+        }
+        Self { thrusters }
+    }
+
+    /// B_m of eq. 24-25 in force/torque units: rows (F_y, F_z, C_x, C_y, C_z) per newton of
+    /// each thruster.
+    pub fn wrench_matrix(&self) -> SMatrix<f64, 5, N_MTA> {
+        let mut b = SMatrix::<f64, 5, N_MTA>::zeros();
+        for (k, t) in self.thrusters.iter().enumerate() {
+            let c = t.torque_per_newton();
+            b.set_column(
+                k,
+                &nalgebra::Vector5::new(t.direction.y, t.direction.z, c.x, c.y, c.z),
+            );
+        }
+        b
+    }
+}
+
+/// The ITA: range, resolution, slew limit, noise and a misaligned, offset thrust line.
+#[derive(Clone, Debug)]
+pub struct Ita {
+    min: f64,
+    max: f64,
+    resolution: f64,
+    slew_per_frame: f64,
+    /// Geometry of the thrust line.
+    pub thruster: Thruster,
+    noise: White,
+    /// Last limited command (before noise), for the slew limit.
+    last: Option<f64>,
+}
+
+impl Ita {
+    /// From scenario parameters; `streams` supplies the noise.
+    pub fn new(cfg: &ItaConfig, streams: &Streams) -> Self {
+        let tilt = cfg.misalignment_deg.to_radians();
+        let az = cfg.misalignment_azimuth_deg.to_radians();
+        let direction = Vector3::new(tilt.cos(), tilt.sin() * az.cos(), tilt.sin() * az.sin());
+        Self {
+            min: cfg.thrust_range_mn[0] * 1e-3,
+            max: cfg.thrust_range_mn[1] * 1e-3,
+            resolution: cfg.resolution_un * 1e-6,
+            slew_per_frame: cfg.slew_mn_s * 1e-3 * FRAME_PERIOD_S,
+            thruster: Thruster {
+                position: Vector3::from(cfg.position_m),
+                direction,
+            },
+            noise: White::from_root_psd(cfg.noise_un_rthz * 1e-6, FRAME_PERIOD_S, streams.gauss("ita.noise")),
+            last: None,
+        }
+    }
+
+    /// Thrust delivered over the next frame for command `u` (N): slew-limited from the last
+    /// command, clamped to the range, quantised to the resolution, plus noise. A non-finite
+    /// command holds the last one.
+    pub fn deliver(&mut self, u: f64) -> f64 {
+        let mut u = if u.is_finite() { u } else { self.last.unwrap_or(self.min) };
+        if let Some(last) = self.last {
+            u = u.clamp(last - self.slew_per_frame, last + self.slew_per_frame);
+        }
+        u = u.clamp(self.min, self.max);
+        if self.resolution > 0.0 {
+            u = (u / self.resolution).round() * self.resolution;
+        }
+        self.last = Some(u);
+        (u + self.noise.next()).max(0.0)
+    }
+}
+
+/// The eight MTAs with their limits and noise.
+#[derive(Clone, Debug)]
+pub struct Mta {
+    /// Geometry.
+    pub geometry: MtaGeometry,
+    max: f64,
+    noise: [White; N_MTA],
+}
+
+impl Mta {
+    /// From scenario parameters.
+    pub fn new(cfg: &MtaConfig, streams: &Streams) -> Self {
+        let noise = core::array::from_fn(|k| {
+            White::from_root_psd(cfg.noise_un_rthz * 1e-6, FRAME_PERIOD_S, streams.gauss(&format!("mta.{k}.noise")))
+        });
+        Self {
+            geometry: MtaGeometry::new(cfg),
+            max: cfg.max_thrust_mn * 1e-3,
+            noise,
+        }
+    }
+
+    /// Thrusts delivered over the next frame for commands `u` (N): clamped to [0, max], plus
+    /// noise, never negative (unidirectional). Non-finite commands deliver zero.
+    pub fn deliver(&mut self, u: &[f64; N_MTA]) -> [f64; N_MTA] {
+        core::array::from_fn(|k| {
+            let c = if u[k].is_finite() { u[k].clamp(0.0, self.max) } else { 0.0 };
+            let n = self.noise[k].next();
+            if c > 0.0 {
+                (c + n).max(0.0)
+            } else {
+                0.0
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mta_cfg() -> MtaConfig {
+        MtaConfig {
+            max_thrust_mn: 1.5,
+            noise_un_rthz: 1.0,
+            arm_m: 2.5,
+            radius_m: 0.5,
+            cant_deg: 20.0,
+        }
+    }
+
+    #[test]
+    fn mta_wrench_matrix_rank5_with_positive_null_vector() {
+        let b = MtaGeometry::new(&mta_cfg()).wrench_matrix();
+        let sv = b.svd(false, false).singular_values;
+        let smax = sv.max();
+        // Rank 5: every singular value well above round-off of a matrix with entries O(1).
+        assert!(sv.iter().all(|&s| s > 1e-3 * smax), "{sv}");
+        // The all-ones thrust vector is in the null space: B 1 = 0 to round-off.
+        let ones = SMatrix::<f64, N_MTA, 1>::repeat(1.0);
+        assert!((b * ones).norm() < 1e-12, "{}", b * ones);
+    }
+
+    #[test]
+    fn ita_limits_slew_quantisation() {
+        let cfg = ItaConfig {
+            thrust_range_mn: [1.0, 20.0],
+            resolution_un: 12.0,
+            slew_mn_s: 2.5,
+            noise_un_rthz: 0.0,
+            misalignment_deg: 0.2,
+            misalignment_azimuth_deg: 0.0,
+            position_m: [-2.6, 0.005, 0.0],
+        };
+        let mut ita = Ita::new(&cfg, &Streams::new(1));
+        // Below range: clamped to min, then quantised (1 mN is not a multiple of 12 uN).
+        assert!((ita.deliver(0.0) - 1e-3).abs() <= 6e-6);
+        // Slew 2.5 mN/s over 0.1 s allows +0.25 mN per frame.
+        let u = ita.deliver(10e-3);
+        assert!((u - 1.25e-3).abs() < 6e-6, "{u}"); // within half a resolution step
+        assert_eq!((u / 12e-6).round() * 12e-6, u);
+        for _ in 0..200 {
+            ita.deliver(30e-3);
+        }
+        assert!((ita.deliver(30e-3) - 20e-3).abs() < 6e-6);
+        assert!((ita.deliver(f64::NAN) - 20e-3).abs() < 6e-6);
+        assert!((ita.thruster.direction.norm() - 1.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,66 @@
+//! Aerodynamics: NRLMSISE-00 density (tobari) and free-molecular drag of a box-like body in a
+//! co-rotating atmosphere.
+
+use nalgebra::Vector3;
+use tobari::nrlmsise00::{Nrlmsise00, Nrlmsise00Input};
+use tobari::space_weather::ConstantWeather;
+
+use crate::config::SolarPreset;
+
+/// NRLMSISE-00 at constant solar and geomagnetic activity.
+pub struct Atmosphere {
+    model: Nrlmsise00<ConstantWeather>,
+    f107: f64,
+    ap: f64,
+}
+
+impl std::fmt::Debug for Atmosphere {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Atmosphere(NRLMSISE-00, F10.7 {}, Ap {})", self.f107, self.ap)
+    }
+}
+
+impl Atmosphere {
+    /// The model for a solar preset.
+    pub fn new(solar: SolarPreset) -> Self {
+        let (f107, ap) = solar.f107_ap();
+        Self {
+            model: Nrlmsise00::new(ConstantWeather::new(f107, ap)),
+            f107,
+            ap,
+        }
+    }
+
+    /// Total mass density, kg/m^3, at geodetic latitude/longitude (rad) and height (m), on
+    /// day-of-year `doy` at `ut` seconds of day. Local solar time as MSIS defines it
+    /// (UT + longitude / 15 h).
+    pub fn density(&self, lat: f64, lon: f64, h: f64, doy: u32, ut: f64) -> f64 {
+        let lon_deg = lon.to_degrees();
+        let lst = (ut / 3600.0 + lon_deg / 15.0).rem_euclid(24.0);
+        let input = Nrlmsise00Input {
+            day_of_year: doy,
+            ut_seconds: ut,
+            altitude_km: h / 1000.0,
+            latitude_deg: lat.to_degrees(),
+            longitude_deg: lon_deg,
+            local_solar_time_hours: lst,
+            f107_daily: self.f107,
+            f107_avg: self.f107,
+            ap_daily: self.ap,
+            ap_array: [self.ap; 7],
+        };
+        self.model.calculate(&input).total_mass_density
+    }
+}
+
+/// Free-molecular drag of a body whose projected area is `A = sum_k A_k |v_k|/|v|` for the
+/// relative wind `v_rel_b` in body axes: force `-1/2 rho Cd A |v| v` (body axes, N).
+#[inline]
+pub fn drag_force(rho: f64, cd: f64, areas: &[f64; 3], v_rel_b: &Vector3<f64>) -> Vector3<f64> {
+    let speed = v_rel_b.norm();
+    if speed == 0.0 {
+        return Vector3::zeros();
+    }
+    let area = (areas[0] * v_rel_b.x.abs() + areas[1] * v_rel_b.y.abs() + areas[2] * v_rel_b.z.abs()) / speed;
+    -0.5 * rho * cd * area * speed * v_rel_b
+}

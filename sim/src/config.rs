@@ -1,0 +1,394 @@
+//! Plant parameters as they appear in the scenario file (section `[plant]`).
+//!
+//! Field names carry their unit. There are no defaults in code: the values, and where each one
+//! comes from, live in the scenario file (`scenarios/default.toml`), per PARAMETERS.md. The root
+//! package merges a user's file over that default, so a user states only what differs.
+//! [`PlantConfig::validate`] checks every range and names the key in its error.
+
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+
+/// Everything the fine model needs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct PlantConfig {
+    /// Scenario epoch, UTC, `YYYY-MM-DDTHH:MM:SSZ`.
+    pub epoch: String,
+    pub orbit: OrbitConfig,
+    pub gravity: GravityConfig,
+    pub atmosphere: AtmosphereConfig,
+    pub magnetic: MagneticConfig,
+    pub spacecraft: SpacecraftConfig,
+    pub ita: ItaConfig,
+    pub mta: MtaConfig,
+    pub gradiometer: GradiometerConfig,
+    pub gps: GpsConfig,
+    pub star_tracker: StarTrackerConfig,
+    pub integrator: IntegratorConfig,
+}
+
+/// Initial orbit: near-circular, given by mean altitude, inclination and local time of the
+/// ascending node.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrbitConfig {
+    /// Altitude above the equatorial radius at start, km (150..1000).
+    pub altitude_km: f64,
+    /// Inclination, deg (0..180).
+    pub inclination_deg: f64,
+    /// Local time of the ascending node, hours (0..24); 18 = dawn-dusk.
+    pub ltan_h: f64,
+    /// Argument of latitude at start, deg.
+    pub argument_of_latitude_deg: f64,
+}
+
+/// Spherical-harmonic gravity.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GravityConfig {
+    /// Coefficient set compiled into satkit.
+    pub model: GravityModelName,
+    /// Maximum degree (2..70).
+    pub degree: usize,
+    /// Maximum order (0..degree).
+    pub order: usize,
+}
+
+/// Gravity coefficient sets compiled into satkit (no data download).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub enum GravityModelName {
+    JGM3,
+    EGM96,
+}
+
+/// Solar and geomagnetic activity presets (PARAMETERS.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolarPreset {
+    /// F10.7 = 70, Ap = 4.
+    Low,
+    /// F10.7 = 150, Ap = 15.
+    Mean,
+    /// F10.7 = 250, Ap = 50 (the paper's Fig. 1).
+    Worst,
+}
+
+impl SolarPreset {
+    /// (F10.7 daily = 81-day mean, Ap) of the preset.
+    pub fn f107_ap(self) -> (f64, f64) {
+        match self {
+            Self::Low => (70.0, 4.0),
+            Self::Mean => (150.0, 15.0),
+            Self::Worst => (250.0, 50.0),
+        }
+    }
+
+    /// Lower-case name as in the scenario file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Low => "low",
+            Self::Mean => "mean",
+            Self::Worst => "worst",
+        }
+    }
+}
+
+/// NRLMSISE-00 atmosphere and its short-term variability.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AtmosphereConfig {
+    /// Solar activity preset.
+    pub solar: SolarPreset,
+    /// Std of the first-order Gauss-Markov density multiplier (0..0.5).
+    pub variability_sigma: f64,
+    /// Its correlation time, s (> 0).
+    pub variability_tau_s: f64,
+    /// Interval between NRLMSISE-00 evaluations, s, a multiple of T; density in between is
+    /// extrapolated linearly from the last two samples. 0 = evaluate at every RK stage.
+    pub update_interval_s: f64,
+}
+
+/// Main geomagnetic field and the spacecraft's residual dipole.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MagneticConfig {
+    /// Maximum IGRF degree (1..13).
+    pub degree: usize,
+    /// Residual dipole, body axes, A m^2.
+    pub residual_dipole_am2: [f64; 3],
+    /// Interval between IGRF evaluations, s (as for the atmosphere); 0 = every RK stage.
+    pub update_interval_s: f64,
+}
+
+/// Mass properties and aerodynamic shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpacecraftConfig {
+    /// Mass, kg (> 0).
+    pub mass_kg: f64,
+    /// Inertia tensor about the COM, body axes: [Ixx, Iyy, Izz, Ixy, Ixz, Iyz], kg m^2.
+    pub inertia_kgm2: [f64; 6],
+    /// Projected areas normal to body x, y, z, m^2.
+    pub areas_m2: [f64; 3],
+    /// Free-molecular drag coefficient (1..4).
+    pub drag_coefficient: f64,
+    /// Centre of pressure minus COM, body axes, m.
+    pub cop_offset_m: [f64; 3],
+    /// Initial attitude w.r.t. LORF, Euler angles of eq. 3 (roll, pitch, yaw), urad.
+    pub initial_attitude_urad: [f64; 3],
+    /// Initial rate w.r.t. LORF, body axes, urad/s.
+    pub initial_rate_urad_s: [f64; 3],
+}
+
+/// Ion thruster assembly (eq. 8).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ItaConfig {
+    /// Thrust range [min, max], mN.
+    pub thrust_range_mn: [f64; 2],
+    /// Thrust resolution, uN.
+    pub resolution_un: f64,
+    /// Slew-rate limit, mN/s.
+    pub slew_mn_s: f64,
+    /// White thrust noise, uN/rtHz.
+    pub noise_un_rthz: f64,
+    /// Angle of the thrust vector from body +x, deg.
+    pub misalignment_deg: f64,
+    /// Direction of that tilt about body x, deg (0 = towards +y).
+    pub misalignment_azimuth_deg: f64,
+    /// Point of application of the thrust, body axes, m (aft end, small lateral offset).
+    pub position_m: [f64; 3],
+}
+
+/// Micro-thruster assemblies: 8 unidirectional thrusters on two rings (see `actuators`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MtaConfig {
+    /// Maximum thrust of each unit, mN.
+    pub max_thrust_mn: f64,
+    /// White thrust noise per unit, uN/rtHz.
+    pub noise_un_rthz: f64,
+    /// Distance of each ring from the COM along x, m.
+    pub arm_m: f64,
+    /// Ring radius, m.
+    pub radius_m: f64,
+    /// Cant of each thrust from radial towards tangential (gives roll authority), deg (1..89).
+    pub cant_deg: f64,
+}
+
+/// Gradiometer (eq. 9): root-PSD shape S0 sqrt(1 + (f_lo/f)^2 + (f/f_hi)^4) plus random bias.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GradiometerConfig {
+    /// Flat linear noise in the MBW, m/s^2/rtHz.
+    pub linear_noise: f64,
+    /// Flat angular noise in the MBW, rad/s^2/rtHz.
+    pub angular_noise: f64,
+    /// Corner below which the drift gives a 1/f root PSD, Hz.
+    pub corner_low_hz: f64,
+    /// Corner above which the noise rises as f^2, Hz.
+    pub corner_high_hz: f64,
+    /// Std of the random constant linear bias per axis, m/s^2.
+    pub linear_bias: f64,
+    /// Std of the random constant angular bias per axis, rad/s^2.
+    pub angular_bias: f64,
+}
+
+/// GPS receiver (eq. 10).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpsConfig {
+    /// Output period, s (a multiple of T).
+    pub period_s: f64,
+    /// Latency from sampling to delivery, s (a multiple of T, < period).
+    pub latency_s: f64,
+    /// Position noise 1 sigma per axis, m.
+    pub position_sigma_m: f64,
+    /// Velocity noise 1 sigma per axis, m/s.
+    pub velocity_sigma_m_s: f64,
+}
+
+/// Two star trackers in cold redundancy (eq. 11-12).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StarTrackerConfig {
+    /// Noise 1 sigma about body x, y, z of unit A, urad (larger about the boresight).
+    pub noise_a_urad: [f64; 3],
+    /// The same for unit B.
+    pub noise_b_urad: [f64; 3],
+    /// Std of each unit's fixed misalignment per axis, urad.
+    pub misalignment_urad: f64,
+    /// Time of the switch from A to B, s; negative = never.
+    pub switch_at_s: f64,
+    /// Time for the cold unit to deliver after the switch, s.
+    pub switch_outage_s: f64,
+}
+
+/// Numerical integration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorConfig {
+    /// RK4 sub-steps per frame (1..100).
+    pub substeps: u32,
+}
+
+/// A closed range check that names the key.
+fn range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), SimError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(SimError::config(key, v, format!("must be in [{lo}, {hi}]")))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), SimError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::config(key, v, "must be finite and > 0"))
+    }
+}
+
+fn finite3(key: &str, v: &[f64]) -> Result<(), SimError> {
+    match v.iter().find(|x| !x.is_finite()) {
+        Some(x) => Err(SimError::config(key, x, "must be finite")),
+        None => Ok(()),
+    }
+}
+
+/// A duration that must be a whole number of frames (or zero when `zero_ok`).
+pub(crate) fn frames_of(key: &str, v: f64, zero_ok: bool) -> Result<u64, SimError> {
+    let n = (v / dfac_ipc::FRAME_PERIOD_S).round();
+    let whole = (v / dfac_ipc::FRAME_PERIOD_S - n).abs() < 1e-9;
+    if v.is_finite() && whole && (n >= 1.0 || (zero_ok && n == 0.0)) && n < 1e9 {
+        Ok(n as u64)
+    } else {
+        Err(SimError::config(
+            key,
+            v,
+            format!(
+                "must be a {}multiple of the frame period {} s",
+                if zero_ok { "non-negative " } else { "positive " },
+                dfac_ipc::FRAME_PERIOD_S
+            ),
+        ))
+    }
+}
+
+impl PlantConfig {
+    /// Check every parameter; the error names the first bad key, its value and the range.
+    pub fn validate(&self) -> Result<(), SimError> {
+        crate::earth::Epoch::parse(&self.epoch)?;
+        let o = &self.orbit;
+        range("plant.orbit.altitude_km", o.altitude_km, 150.0, 1000.0)?;
+        range("plant.orbit.inclination_deg", o.inclination_deg, 0.0, 180.0)?;
+        range("plant.orbit.ltan_h", o.ltan_h, 0.0, 24.0)?;
+        range(
+            "plant.orbit.argument_of_latitude_deg",
+            o.argument_of_latitude_deg,
+            -360.0,
+            360.0,
+        )?;
+        let g = &self.gravity;
+        if !(2..=70).contains(&g.degree) {
+            return Err(SimError::config("plant.gravity.degree", g.degree, "must be in [2, 70]"));
+        }
+        if g.order > g.degree {
+            return Err(SimError::config(
+                "plant.gravity.order",
+                g.order,
+                format!("must be in [0, degree = {}]", g.degree),
+            ));
+        }
+        let a = &self.atmosphere;
+        range("plant.atmosphere.variability_sigma", a.variability_sigma, 0.0, 0.5)?;
+        positive("plant.atmosphere.variability_tau_s", a.variability_tau_s)?;
+        frames_of("plant.atmosphere.update_interval_s", a.update_interval_s, true)?;
+        let m = &self.magnetic;
+        if !(1..=13).contains(&m.degree) {
+            return Err(SimError::config("plant.magnetic.degree", m.degree, "must be in [1, 13]"));
+        }
+        finite3("plant.magnetic.residual_dipole_am2", &m.residual_dipole_am2)?;
+        frames_of("plant.magnetic.update_interval_s", m.update_interval_s, true)?;
+        let s = &self.spacecraft;
+        positive("plant.spacecraft.mass_kg", s.mass_kg)?;
+        finite3("plant.spacecraft.inertia_kgm2", &s.inertia_kgm2)?;
+        crate::dynamics::Inertia::new(&s.inertia_kgm2)?;
+        for (k, v) in s.areas_m2.iter().enumerate() {
+            range(&format!("plant.spacecraft.areas_m2[{k}]"), *v, 0.0, 100.0)?;
+        }
+        range("plant.spacecraft.drag_coefficient", s.drag_coefficient, 1.0, 4.0)?;
+        finite3("plant.spacecraft.cop_offset_m", &s.cop_offset_m)?;
+        finite3("plant.spacecraft.initial_attitude_urad", &s.initial_attitude_urad)?;
+        finite3("plant.spacecraft.initial_rate_urad_s", &s.initial_rate_urad_s)?;
+        let t = &self.ita;
+        range("plant.ita.thrust_range_mn[0]", t.thrust_range_mn[0], 0.0, 1000.0)?;
+        range(
+            "plant.ita.thrust_range_mn[1]",
+            t.thrust_range_mn[1],
+            t.thrust_range_mn[0].max(0.0) + f64::MIN_POSITIVE,
+            1000.0,
+        )?;
+        range("plant.ita.resolution_un", t.resolution_un, 0.0, 1000.0)?;
+        positive("plant.ita.slew_mn_s", t.slew_mn_s)?;
+        range("plant.ita.noise_un_rthz", t.noise_un_rthz, 0.0, 1000.0)?;
+        range("plant.ita.misalignment_deg", t.misalignment_deg, 0.0, 10.0)?;
+        range("plant.ita.misalignment_azimuth_deg", t.misalignment_azimuth_deg, -360.0, 360.0)?;
+        finite3("plant.ita.position_m", &t.position_m)?;
+        let u = &self.mta;
+        positive("plant.mta.max_thrust_mn", u.max_thrust_mn)?;
+        range("plant.mta.noise_un_rthz", u.noise_un_rthz, 0.0, 1000.0)?;
+        positive("plant.mta.arm_m", u.arm_m)?;
+        positive("plant.mta.radius_m", u.radius_m)?;
+        range("plant.mta.cant_deg", u.cant_deg, 1.0, 89.0)?;
+        let gr = &self.gradiometer;
+        range("plant.gradiometer.linear_noise", gr.linear_noise, 0.0, 1e-3)?;
+        range("plant.gradiometer.angular_noise", gr.angular_noise, 0.0, 1e-3)?;
+        positive("plant.gradiometer.corner_low_hz", gr.corner_low_hz)?;
+        range(
+            "plant.gradiometer.corner_high_hz",
+            gr.corner_high_hz,
+            gr.corner_low_hz,
+            0.5 / dfac_ipc::FRAME_PERIOD_S,
+        )?;
+        range("plant.gradiometer.linear_bias", gr.linear_bias, 0.0, 1e-2)?;
+        range("plant.gradiometer.angular_bias", gr.angular_bias, 0.0, 1e-2)?;
+        let p = &self.gps;
+        let period = frames_of("plant.gps.period_s", p.period_s, false)?;
+        let latency = frames_of("plant.gps.latency_s", p.latency_s, true)?;
+        if latency >= period {
+            return Err(SimError::config(
+                "plant.gps.latency_s",
+                p.latency_s,
+                format!("must be shorter than plant.gps.period_s = {}", p.period_s),
+            ));
+        }
+        range("plant.gps.position_sigma_m", p.position_sigma_m, 0.0, 1e4)?;
+        range("plant.gps.velocity_sigma_m_s", p.velocity_sigma_m_s, 0.0, 1e2)?;
+        let st = &self.star_tracker;
+        for (k, v) in st.noise_a_urad.iter().chain(&st.noise_b_urad).enumerate() {
+            let unit = if k < 3 { "a" } else { "b" };
+            range(&format!("plant.star_tracker.noise_{unit}_urad[{}]", k % 3), *v, 0.0, 1e5)?;
+        }
+        range("plant.star_tracker.misalignment_urad", st.misalignment_urad, 0.0, 1e5)?;
+        if !st.switch_at_s.is_finite() {
+            return Err(SimError::config(
+                "plant.star_tracker.switch_at_s",
+                st.switch_at_s,
+                "must be finite (negative = never)",
+            ));
+        }
+        range("plant.star_tracker.switch_outage_s", st.switch_outage_s, 0.0, 3600.0)?;
+        if !(1..=100).contains(&self.integrator.substeps) {
+            return Err(SimError::config(
+                "plant.integrator.substeps",
+                self.integrator.substeps,
+                "must be in [1, 100]",
+            ));
+        }
+        Ok(())
+    }
+}

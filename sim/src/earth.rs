@@ -1,0 +1,191 @@
+//! Time and Earth: epoch parsing, uniform Earth rotation from GMST, geodetic coordinates and
+//! a low-precision mean Sun (for the local time of the ascending node).
+//!
+//! Earth rotation is uniform about J2000 z from the GMST at epoch, without precession or
+//! nutation (PARAMETERS.md): adequate inside the control band, where a few arc-seconds of
+//! frame error are invisible, and free of the EOP files a full GCRF-ITRF transform needs.
+//! UTC is used as UT1 and TT (sub-minute differences move the field and density by a
+//! negligible amount over 6 h).
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::{SimError, EARTH_RATE};
+
+/// WGS-84 equatorial radius, m.
+pub const R_EQUATOR: f64 = 6_378_137.0;
+const WGS84_F: f64 = 1.0 / 298.257_223_563;
+
+/// A UTC calendar epoch, kept as a Julian date split for precision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Epoch {
+    /// Julian day number at 0h of the day (x.5).
+    jd0: f64,
+    /// Seconds of day.
+    sod: f64,
+    year: i32,
+    /// Day of year, 1-based.
+    doy: u32,
+}
+
+fn days_from_civil(y: i32, m: u32, d: u32) -> i64 {
+    // Howard Hinnant's days-from-civil, proleptic Gregorian, days since 1970-01-01.
+    let y = if m <= 2 { y - 1 } else { y } as i64;
+    let era = if y >= 0 { y } else { y - 399 } / 400;
+    let yoe = y - era * 400;
+    let mp = (m as i64 + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d as i64 - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+fn is_leap(y: i32) -> bool {
+    (y % 4 == 0 && y % 100 != 0) || y % 400 == 0
+}
+
+impl Epoch {
+    /// Parse `YYYY-MM-DDTHH:MM:SSZ` (seconds may have a fraction).
+    pub fn parse(s: &str) -> Result<Self, SimError> {
+        let bad = || SimError::config("plant.epoch", s, "must be YYYY-MM-DDTHH:MM:SSZ (UTC)");
+        let body = s.strip_suffix('Z').ok_or_else(bad)?;
+        let (date, time) = body.split_once('T').ok_or_else(bad)?;
+        let d: Vec<&str> = date.split('-').collect();
+        let t: Vec<&str> = time.split(':').collect();
+        if d.len() != 3 || t.len() != 3 {
+            return Err(bad());
+        }
+        let year: i32 = d[0].parse().map_err(|_| bad())?;
+        let month: u32 = d[1].parse().map_err(|_| bad())?;
+        let day: u32 = d[2].parse().map_err(|_| bad())?;
+        let hh: u32 = t[0].parse().map_err(|_| bad())?;
+        let mm: u32 = t[1].parse().map_err(|_| bad())?;
+        let ss: f64 = t[2].parse().map_err(|_| bad())?;
+        let mdays = [31, if is_leap(year) { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+        if !(1900..=2100).contains(&year)
+            || !(1..=12).contains(&month)
+            || day < 1
+            || day > mdays[month as usize - 1]
+            || hh > 23
+            || mm > 59
+            || !(0.0..60.0).contains(&ss)
+        {
+            return Err(bad());
+        }
+        let days = days_from_civil(year, month, day);
+        let doy = (days - days_from_civil(year, 1, 1)) as u32 + 1;
+        Ok(Self {
+            jd0: days as f64 + 2_440_587.5,
+            sod: hh as f64 * 3600.0 + mm as f64 * 60.0 + ss,
+            year,
+            doy,
+        })
+    }
+
+    /// Julian date at `t` seconds after the epoch.
+    pub fn jd(&self, t: f64) -> f64 {
+        self.jd0 + (self.sod + t) / 86_400.0
+    }
+
+    /// (day of year 1-based, UT seconds of day) at `t` seconds after the epoch, for MSIS.
+    /// Crossing the year end wraps to day 1 (runs are hours to days long).
+    pub fn doy_ut(&self, t: f64) -> (u32, f64) {
+        let s = self.sod + t;
+        let days = (s / 86_400.0).floor();
+        let year_len = if is_leap(self.year) { 366 } else { 365 };
+        let doy = (self.doy as i64 - 1 + days as i64).rem_euclid(year_len) as u32 + 1;
+        (doy, s - days * 86_400.0)
+    }
+
+    /// Decimal year at `t` (year + (doy - 1 + fraction of day) / days in year).
+    pub fn decimal_year(&self, t: f64) -> f64 {
+        let (doy, ut) = self.doy_ut(t);
+        let year_len = if is_leap(self.year) { 366.0 } else { 365.0 };
+        self.year as f64 + (doy as f64 - 1.0 + ut / 86_400.0) / year_len
+    }
+
+    /// Days since 2000-01-01 12:00 (J2000.0) at `t`, split to keep precision.
+    fn days_j2000(&self, t: f64) -> f64 {
+        (self.jd0 - 2_451_545.0) + (self.sod + t) / 86_400.0
+    }
+
+    /// Greenwich mean sidereal angle at `t`, rad (IAU 1982, linear term).
+    pub fn gmst(&self, t: f64) -> f64 {
+        let d0 = self.jd0 - 2_451_545.0 + self.sod / 86_400.0;
+        let deg = 280.460_618_37 + 360.985_647_366_29 * d0;
+        deg.to_radians().rem_euclid(std::f64::consts::TAU) + EARTH_RATE * t
+    }
+
+    /// Right ascension of the mean Sun at `t`, rad (Astronomical Almanac low precision).
+    pub fn mean_sun_ra(&self, t: f64) -> f64 {
+        let n = self.days_j2000(t);
+        (280.460 + 0.985_647_4 * n).to_radians().rem_euclid(std::f64::consts::TAU)
+    }
+}
+
+/// Earth-fixed to J2000 rotation R_E of eq. 5 at Earth angle `theta`.
+pub fn r_earth(theta: f64) -> Matrix3<f64> {
+    let (s, c) = theta.sin_cos();
+    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// Geodetic (latitude rad, longitude rad, height m) of an Earth-fixed position (WGS-84,
+/// fixed-point iteration on latitude, ten rounds: converged below 0.1 mm at LEO).
+pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
+    let e2 = WGS84_F * (2.0 - WGS84_F);
+    let p = (r.x * r.x + r.y * r.y).sqrt();
+    let lon = r.y.atan2(r.x);
+    let mut lat = r.z.atan2(p * (1.0 - e2));
+    let mut h = 0.0;
+    for _ in 0..10 {
+        let s = lat.sin();
+        let n = R_EQUATOR / (1.0 - e2 * s * s).sqrt();
+        h = p / lat.cos() - n;
+        lat = r.z.atan2(p * (1.0 - e2 * n / (n + h)));
+    }
+    (lat, lon, h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epoch_parse_and_calendar() {
+        let e = Epoch::parse("2009-11-01T00:00:00Z").unwrap();
+        // JD of 2009-11-01 0h UTC is 2455136.5 (USNO tables).
+        assert_eq!(e.jd(0.0), 2_455_136.5);
+        assert_eq!(e.doy_ut(0.0), (305, 0.0));
+        assert_eq!(e.doy_ut(86_400.0 * 1.5), (306, 43_200.0));
+        assert!((e.decimal_year(0.0) - (2009.0 + 304.0 / 365.0)).abs() < 1e-12);
+        for bad in ["2009-13-01T00:00:00Z", "2009-11-01 00:00:00", "2009-02-29T00:00:00Z", "x"] {
+            let msg = Epoch::parse(bad).unwrap_err().to_string();
+            assert!(msg.contains("plant.epoch") && msg.contains(bad), "{msg}");
+        }
+    }
+
+    #[test]
+    fn gmst_at_j2000_and_rate() {
+        let e = Epoch::parse("2000-01-01T12:00:00Z").unwrap();
+        // GMST at J2000.0 is 280.46061837 deg by definition of the formula.
+        assert!((e.gmst(0.0).to_degrees() - 280.460_618_37).abs() < 1e-9);
+        let d = e.gmst(86_164.0905) - e.gmst(0.0);
+        // One sidereal day turns the Earth once, to the precision of the rate constant.
+        assert!((d - std::f64::consts::TAU).abs() < 1e-6, "{d}");
+    }
+
+    #[test]
+    fn geodetic_round_trip() {
+        let e2 = WGS84_F * (2.0 - WGS84_F);
+        for (lat, lon, h) in [(0.3, 1.0, 250e3), (-1.2, -2.0, 150e3), (1.5, 0.1, 400e3)] {
+            let f: f64 = lat;
+            let n = R_EQUATOR / (1.0 - e2 * f.sin().powi(2)).sqrt();
+            let r = Vector3::new(
+                (n + h) * f.cos() * f64::cos(lon),
+                (n + h) * f.cos() * f64::sin(lon),
+                (n * (1.0 - e2) + h) * f.sin(),
+            );
+            let (la, lo, hh) = geodetic(&r);
+            assert!((la - lat).abs() < 1e-12 && (lo - lon).abs() < 1e-12, "{la} {lo}");
+            assert!((hh - h).abs() < 1e-4, "{hh}");
+        }
+    }
+}

@@ -1,0 +1,36 @@
+//! The fine model of GOCE and its environment (paper section III, eq. 5-12).
+//!
+//! A [`Plant`] steps one DFAC frame (T = 0.1 s) at a time: it holds a
+//! [`dfac_ipc::CommandFrame`] over the frame (zero-order hold), integrates the coupled orbit and
+//! attitude dynamics with RK4 sub-steps, and samples its sensors into the next
+//! [`dfac_ipc::SensorFrame`] plus a [`dfac_ipc::TruthFrame`] for verification.
+//!
+//! Environment: spherical-harmonic gravity (satkit, JGM3/EGM96 compiled in, degree x order up to
+//! 70), NRLMSISE-00 density (tobari) in a co-rotating atmosphere with a Gauss-Markov variability
+//! multiplier, IGRF main field (own evaluator, validated against ppigrf on stored vectors),
+//! gravity-gradient, aerodynamic and residual-dipole torques. Actuators per eq. 8; sensors per
+//! eq. 9-12. Every random source is its own seeded ChaCha stream ([`rng`]).
+//!
+//! Architecture invariant: `sim` knows nothing of the flight software (`tasks`); the two meet
+//! only through `dfac-ipc` frames. Assumed parameter values live in the scenario file, not here.
+#![deny(missing_docs)]
+
+pub mod actuators;
+pub mod aero;
+pub mod config;
+pub mod dynamics;
+pub mod earth;
+mod error;
+pub mod gravity;
+pub mod magnetic;
+pub mod noise;
+mod plant;
+pub mod rng;
+pub mod sensors;
+
+pub use config::PlantConfig;
+pub use error::SimError;
+pub use plant::{FrameCost, Plant};
+
+/// Earth rotation rate about the J2000 z axis, rad/s (PARAMETERS.md).
+pub const EARTH_RATE: f64 = 7.292_115_9e-5;

@@ -1,0 +1,67 @@
+//! Seeded random streams (ARCHITECTURE.md, Determinism).
+//!
+//! Each noise source draws from its own ChaCha8 stream whose key is SHA-256 of the run seed and
+//! a stable stream name, so adding or removing a source never changes the others, and the same
+//! seed gives bit-identical noise on any host.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use sha2::{Digest, Sha256};
+
+/// Derives named streams from one run seed.
+#[derive(Clone, Copy, Debug)]
+pub struct Streams {
+    seed: u64,
+}
+
+impl Streams {
+    /// Streams for run seed `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self { seed }
+    }
+
+    /// The Gaussian stream called `name`.
+    pub fn gauss(&self, name: &str) -> Gauss {
+        let mut h = Sha256::new();
+        h.update(b"dfac-stream-v1\0");
+        h.update(self.seed.to_le_bytes());
+        h.update(name.as_bytes());
+        Gauss(ChaCha8Rng::from_seed(h.finalize().into()))
+    }
+}
+
+/// Standard normal samples from one stream.
+#[derive(Clone, Debug)]
+pub struct Gauss(ChaCha8Rng);
+
+impl Gauss {
+    /// Next N(0, 1) sample.
+    #[inline]
+    pub fn next(&mut self) -> f64 {
+        StandardNormal.sample(&mut self.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_are_reproducible_and_independent() {
+        let s = Streams::new(7);
+        let a: Vec<f64> = (0..4).map({
+            let mut g = s.gauss("a");
+            move |_| g.next()
+        }).collect();
+        let a2: Vec<f64> = (0..4).map({
+            let mut g = Streams::new(7).gauss("a");
+            move |_| g.next()
+        }).collect();
+        let b = Streams::new(7).gauss("b").next();
+        let other_seed = Streams::new(8).gauss("a").next();
+        assert_eq!(a, a2);
+        assert_ne!(a[0], b);
+        assert_ne!(a[0], other_seed);
+    }
+}
