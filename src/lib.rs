@@ -1,1 +1,9 @@
-//! stub
+//! `dfac`: GOCE drag-free and attitude control tooling. The root package is glue: scenarios,
+//! runners that wire the fine model (`dfac-sim`) to the flight software (`dfac-tasks`), and the
+//! report. The binary (`main.rs`) parses the command line and maps errors to exit codes.
+#![deny(missing_docs)]
+
+pub mod report;
+pub mod runner;
+pub mod scenario;
+pub mod telemetry;

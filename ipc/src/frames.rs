@@ -87,6 +87,8 @@ pub struct TruthFrame {
     /// Residual non-gravitational COM acceleration a, LORF axes, m/s^2, mean over the past
     /// frame (eq. 5; TABLE 1 variable a).
     pub accel_lorf: [f64; 3],
+    /// The same acceleration in body axes: the gradiometer's true linear input (eq. 9).
+    pub accel_body: [f64; 3],
     /// Angular acceleration omega_dot, body axes, rad/s^2, mean over the past frame
     /// (TABLE 1 variable omega_dot).
     pub omega_dot: [f64; 3],
@@ -141,7 +143,10 @@ macro_rules! pod {
 // Sizes are the sums of the field sizes: any padding would make them larger.
 pod!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32);
 pod!(CommandFrame, 8 + 8 + 8 + 8 * N_MTA + 4 + 4);
-pod!(TruthFrame, 8 + 8 + 24 + 24 + 32 + 24 * 7 + 8 * 4 + 8 * N_MTA);
+pod!(
+    TruthFrame,
+    8 + 8 + 24 + 24 + 32 + 24 * 8 + 8 * 4 + 8 * N_MTA
+);
 
 #[cfg(test)]
 mod tests {

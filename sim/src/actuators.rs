@@ -47,7 +47,11 @@ impl MtaGeometry {
             direction: Vector3::x(),
         }; N_MTA];
         for (k, t) in thrusters.iter_mut().enumerate() {
-            let (x, sense) = if k < 4 { (cfg.arm_m, 1.0) } else { (-cfg.arm_m, -1.0) };
+            let (x, sense) = if k < 4 {
+                (cfg.arm_m, 1.0)
+            } else {
+                (-cfg.arm_m, -1.0)
+            };
             let az = (k % 4) as f64 * std::f64::consts::FRAC_PI_2;
             let (s, c) = az.sin_cos();
             let e_r = Vector3::new(0.0, c, s);
@@ -102,7 +106,11 @@ impl Ita {
                 position: Vector3::from(cfg.position_m),
                 direction,
             },
-            noise: White::from_root_psd(cfg.noise_un_rthz * 1e-6, FRAME_PERIOD_S, streams.gauss("ita.noise")),
+            noise: White::from_root_psd(
+                cfg.noise_un_rthz * 1e-6,
+                FRAME_PERIOD_S,
+                streams.gauss("ita.noise"),
+            ),
             last: None,
         }
     }
@@ -111,7 +119,11 @@ impl Ita {
     /// command, clamped to the range, quantised to the resolution, plus noise. A non-finite
     /// command holds the last one.
     pub fn deliver(&mut self, u: f64) -> f64 {
-        let mut u = if u.is_finite() { u } else { self.last.unwrap_or(self.min) };
+        let mut u = if u.is_finite() {
+            u
+        } else {
+            self.last.unwrap_or(self.min)
+        };
         if let Some(last) = self.last {
             u = u.clamp(last - self.slew_per_frame, last + self.slew_per_frame);
         }
@@ -120,7 +132,7 @@ impl Ita {
             u = (u / self.resolution).round() * self.resolution;
         }
         self.last = Some(u);
-        (u + self.noise.next()).max(0.0)
+        (u + self.noise.sample()).max(0.0)
     }
 }
 
@@ -137,7 +149,11 @@ impl Mta {
     /// From scenario parameters.
     pub fn new(cfg: &MtaConfig, streams: &Streams) -> Self {
         let noise = core::array::from_fn(|k| {
-            White::from_root_psd(cfg.noise_un_rthz * 1e-6, FRAME_PERIOD_S, streams.gauss(&format!("mta.{k}.noise")))
+            White::from_root_psd(
+                cfg.noise_un_rthz * 1e-6,
+                FRAME_PERIOD_S,
+                streams.gauss(&format!("mta.{k}.noise")),
+            )
         });
         Self {
             geometry: MtaGeometry::new(cfg),
@@ -150,8 +166,12 @@ impl Mta {
     /// noise, never negative (unidirectional). Non-finite commands deliver zero.
     pub fn deliver(&mut self, u: &[f64; N_MTA]) -> [f64; N_MTA] {
         core::array::from_fn(|k| {
-            let c = if u[k].is_finite() { u[k].clamp(0.0, self.max) } else { 0.0 };
-            let n = self.noise[k].next();
+            let c = if u[k].is_finite() {
+                u[k].clamp(0.0, self.max)
+            } else {
+                0.0
+            };
+            let n = self.noise[k].sample();
             if c > 0.0 {
                 (c + n).max(0.0)
             } else {

@@ -16,7 +16,11 @@ pub struct Atmosphere {
 
 impl std::fmt::Debug for Atmosphere {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Atmosphere(NRLMSISE-00, F10.7 {}, Ap {})", self.f107, self.ap)
+        write!(
+            f,
+            "Atmosphere(NRLMSISE-00, F10.7 {}, Ap {})",
+            self.f107, self.ap
+        )
     }
 }
 
@@ -61,6 +65,8 @@ pub fn drag_force(rho: f64, cd: f64, areas: &[f64; 3], v_rel_b: &Vector3<f64>) -
     if speed == 0.0 {
         return Vector3::zeros();
     }
-    let area = (areas[0] * v_rel_b.x.abs() + areas[1] * v_rel_b.y.abs() + areas[2] * v_rel_b.z.abs()) / speed;
+    let area =
+        (areas[0] * v_rel_b.x.abs() + areas[1] * v_rel_b.y.abs() + areas[2] * v_rel_b.z.abs())
+            / speed;
     -0.5 * rho * cd * area * speed * v_rel_b
 }

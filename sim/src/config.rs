@@ -34,7 +34,7 @@ pub struct PlantConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OrbitConfig {
-    /// Altitude above the equatorial radius at start, km (150..1000).
+    /// Mean geodetic altitude of the initial circular orbit, km (150..1000).
     pub altitude_km: f64,
     /// Inclination, deg (0..180).
     pub inclination_deg: f64,
@@ -271,7 +271,11 @@ pub(crate) fn frames_of(key: &str, v: f64, zero_ok: bool) -> Result<u64, SimErro
             v,
             format!(
                 "must be a {}multiple of the frame period {} s",
-                if zero_ok { "non-negative " } else { "positive " },
+                if zero_ok {
+                    "non-negative "
+                } else {
+                    "positive "
+                },
                 dfac_ipc::FRAME_PERIOD_S
             ),
         ))
@@ -294,7 +298,11 @@ impl PlantConfig {
         )?;
         let g = &self.gravity;
         if !(2..=70).contains(&g.degree) {
-            return Err(SimError::config("plant.gravity.degree", g.degree, "must be in [2, 70]"));
+            return Err(SimError::config(
+                "plant.gravity.degree",
+                g.degree,
+                "must be in [2, 70]",
+            ));
         }
         if g.order > g.degree {
             return Err(SimError::config(
@@ -304,15 +312,32 @@ impl PlantConfig {
             ));
         }
         let a = &self.atmosphere;
-        range("plant.atmosphere.variability_sigma", a.variability_sigma, 0.0, 0.5)?;
+        range(
+            "plant.atmosphere.variability_sigma",
+            a.variability_sigma,
+            0.0,
+            0.5,
+        )?;
         positive("plant.atmosphere.variability_tau_s", a.variability_tau_s)?;
-        frames_of("plant.atmosphere.update_interval_s", a.update_interval_s, true)?;
+        frames_of(
+            "plant.atmosphere.update_interval_s",
+            a.update_interval_s,
+            true,
+        )?;
         let m = &self.magnetic;
         if !(1..=13).contains(&m.degree) {
-            return Err(SimError::config("plant.magnetic.degree", m.degree, "must be in [1, 13]"));
+            return Err(SimError::config(
+                "plant.magnetic.degree",
+                m.degree,
+                "must be in [1, 13]",
+            ));
         }
         finite3("plant.magnetic.residual_dipole_am2", &m.residual_dipole_am2)?;
-        frames_of("plant.magnetic.update_interval_s", m.update_interval_s, true)?;
+        frames_of(
+            "plant.magnetic.update_interval_s",
+            m.update_interval_s,
+            true,
+        )?;
         let s = &self.spacecraft;
         positive("plant.spacecraft.mass_kg", s.mass_kg)?;
         finite3("plant.spacecraft.inertia_kgm2", &s.inertia_kgm2)?;
@@ -320,12 +345,28 @@ impl PlantConfig {
         for (k, v) in s.areas_m2.iter().enumerate() {
             range(&format!("plant.spacecraft.areas_m2[{k}]"), *v, 0.0, 100.0)?;
         }
-        range("plant.spacecraft.drag_coefficient", s.drag_coefficient, 1.0, 4.0)?;
+        range(
+            "plant.spacecraft.drag_coefficient",
+            s.drag_coefficient,
+            1.0,
+            4.0,
+        )?;
         finite3("plant.spacecraft.cop_offset_m", &s.cop_offset_m)?;
-        finite3("plant.spacecraft.initial_attitude_urad", &s.initial_attitude_urad)?;
-        finite3("plant.spacecraft.initial_rate_urad_s", &s.initial_rate_urad_s)?;
+        finite3(
+            "plant.spacecraft.initial_attitude_urad",
+            &s.initial_attitude_urad,
+        )?;
+        finite3(
+            "plant.spacecraft.initial_rate_urad_s",
+            &s.initial_rate_urad_s,
+        )?;
         let t = &self.ita;
-        range("plant.ita.thrust_range_mn[0]", t.thrust_range_mn[0], 0.0, 1000.0)?;
+        range(
+            "plant.ita.thrust_range_mn[0]",
+            t.thrust_range_mn[0],
+            0.0,
+            1000.0,
+        )?;
         range(
             "plant.ita.thrust_range_mn[1]",
             t.thrust_range_mn[1],
@@ -336,7 +377,12 @@ impl PlantConfig {
         positive("plant.ita.slew_mn_s", t.slew_mn_s)?;
         range("plant.ita.noise_un_rthz", t.noise_un_rthz, 0.0, 1000.0)?;
         range("plant.ita.misalignment_deg", t.misalignment_deg, 0.0, 10.0)?;
-        range("plant.ita.misalignment_azimuth_deg", t.misalignment_azimuth_deg, -360.0, 360.0)?;
+        range(
+            "plant.ita.misalignment_azimuth_deg",
+            t.misalignment_azimuth_deg,
+            -360.0,
+            360.0,
+        )?;
         finite3("plant.ita.position_m", &t.position_m)?;
         let u = &self.mta;
         positive("plant.mta.max_thrust_mn", u.max_thrust_mn)?;
@@ -346,7 +392,12 @@ impl PlantConfig {
         range("plant.mta.cant_deg", u.cant_deg, 1.0, 89.0)?;
         let gr = &self.gradiometer;
         range("plant.gradiometer.linear_noise", gr.linear_noise, 0.0, 1e-3)?;
-        range("plant.gradiometer.angular_noise", gr.angular_noise, 0.0, 1e-3)?;
+        range(
+            "plant.gradiometer.angular_noise",
+            gr.angular_noise,
+            0.0,
+            1e-3,
+        )?;
         positive("plant.gradiometer.corner_low_hz", gr.corner_low_hz)?;
         range(
             "plant.gradiometer.corner_high_hz",
@@ -367,13 +418,28 @@ impl PlantConfig {
             ));
         }
         range("plant.gps.position_sigma_m", p.position_sigma_m, 0.0, 1e4)?;
-        range("plant.gps.velocity_sigma_m_s", p.velocity_sigma_m_s, 0.0, 1e2)?;
+        range(
+            "plant.gps.velocity_sigma_m_s",
+            p.velocity_sigma_m_s,
+            0.0,
+            1e2,
+        )?;
         let st = &self.star_tracker;
         for (k, v) in st.noise_a_urad.iter().chain(&st.noise_b_urad).enumerate() {
             let unit = if k < 3 { "a" } else { "b" };
-            range(&format!("plant.star_tracker.noise_{unit}_urad[{}]", k % 3), *v, 0.0, 1e5)?;
+            range(
+                &format!("plant.star_tracker.noise_{unit}_urad[{}]", k % 3),
+                *v,
+                0.0,
+                1e5,
+            )?;
         }
-        range("plant.star_tracker.misalignment_urad", st.misalignment_urad, 0.0, 1e5)?;
+        range(
+            "plant.star_tracker.misalignment_urad",
+            st.misalignment_urad,
+            0.0,
+            1e5,
+        )?;
         if !st.switch_at_s.is_finite() {
             return Err(SimError::config(
                 "plant.star_tracker.switch_at_s",
@@ -381,7 +447,12 @@ impl PlantConfig {
                 "must be finite (negative = never)",
             ));
         }
-        range("plant.star_tracker.switch_outage_s", st.switch_outage_s, 0.0, 3600.0)?;
+        range(
+            "plant.star_tracker.switch_outage_s",
+            st.switch_outage_s,
+            0.0,
+            3600.0,
+        )?;
         if !(1..=100).contains(&self.integrator.substeps) {
             return Err(SimError::config(
                 "plant.integrator.substeps",

@@ -178,7 +178,9 @@ mod tests {
     #[test]
     fn inertia_refuses_unphysical() {
         assert!(Inertia::new(&[173.8, 2823.9, 2796.6, 20.1, -1.8, -1.1]).is_ok());
-        let e = Inertia::new(&[1.0, 1.0, 5.0, 0.0, 0.0, 0.0]).unwrap_err().to_string();
+        let e = Inertia::new(&[1.0, 1.0, 5.0, 0.0, 0.0, 0.0])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("plant.spacecraft.inertia_kgm2"), "{e}");
         assert!(Inertia::new(&[-1.0, 1.0, 1.0, 0.0, 0.0, 0.0]).is_err());
     }

@@ -13,7 +13,8 @@ use crate::{SimError, EARTH_RATE};
 
 /// WGS-84 equatorial radius, m.
 pub const R_EQUATOR: f64 = 6_378_137.0;
-const WGS84_F: f64 = 1.0 / 298.257_223_563;
+/// WGS-84 flattening.
+pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
 
 /// A UTC calendar epoch, kept as a Julian date split for precision.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,7 +60,20 @@ impl Epoch {
         let hh: u32 = t[0].parse().map_err(|_| bad())?;
         let mm: u32 = t[1].parse().map_err(|_| bad())?;
         let ss: f64 = t[2].parse().map_err(|_| bad())?;
-        let mdays = [31, if is_leap(year) { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+        let mdays = [
+            31,
+            if is_leap(year) { 29 } else { 28 },
+            31,
+            30,
+            31,
+            30,
+            31,
+            31,
+            30,
+            31,
+            30,
+            31,
+        ];
         if !(1900..=2100).contains(&year)
             || !(1..=12).contains(&month)
             || day < 1
@@ -117,7 +131,9 @@ impl Epoch {
     /// Right ascension of the mean Sun at `t`, rad (Astronomical Almanac low precision).
     pub fn mean_sun_ra(&self, t: f64) -> f64 {
         let n = self.days_j2000(t);
-        (280.460 + 0.985_647_4 * n).to_radians().rem_euclid(std::f64::consts::TAU)
+        (280.460 + 0.985_647_4 * n)
+            .to_radians()
+            .rem_euclid(std::f64::consts::TAU)
     }
 }
 
@@ -156,7 +172,12 @@ mod tests {
         assert_eq!(e.doy_ut(0.0), (305, 0.0));
         assert_eq!(e.doy_ut(86_400.0 * 1.5), (306, 43_200.0));
         assert!((e.decimal_year(0.0) - (2009.0 + 304.0 / 365.0)).abs() < 1e-12);
-        for bad in ["2009-13-01T00:00:00Z", "2009-11-01 00:00:00", "2009-02-29T00:00:00Z", "x"] {
+        for bad in [
+            "2009-13-01T00:00:00Z",
+            "2009-11-01 00:00:00",
+            "2009-02-29T00:00:00Z",
+            "x",
+        ] {
             let msg = Epoch::parse(bad).unwrap_err().to_string();
             assert!(msg.contains("plant.epoch") && msg.contains(bad), "{msg}");
         }
@@ -184,7 +205,10 @@ mod tests {
                 (n * (1.0 - e2) + h) * f.sin(),
             );
             let (la, lo, hh) = geodetic(&r);
-            assert!((la - lat).abs() < 1e-12 && (lo - lon).abs() < 1e-12, "{la} {lo}");
+            assert!(
+                (la - lat).abs() < 1e-12 && (lo - lon).abs() < 1e-12,
+                "{la} {lo}"
+            );
             assert!((hh - h).abs() < 1e-4, "{hh}");
         }
     }

@@ -19,7 +19,11 @@ pub struct Gravity {
 
 impl std::fmt::Debug for Gravity {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Gravity({} {}x{})", self.model.name, self.degree, self.order)
+        write!(
+            f,
+            "Gravity({} {}x{})",
+            self.model.name, self.degree, self.order
+        )
     }
 }
 
@@ -58,7 +62,11 @@ impl Gravity {
 /// Gravity-gradient torque 3 mu / r^5 (r_b x J r_b), body axes, for the COM position `r_b` in
 /// body axes (point-mass field; J2 corrections are 1e-3 of it).
 #[inline]
-pub fn gravity_gradient_torque(mu: f64, r_b: &Vector3<f64>, inertia: &Matrix3<f64>) -> Vector3<f64> {
+pub fn gravity_gradient_torque(
+    mu: f64,
+    r_b: &Vector3<f64>,
+    inertia: &Matrix3<f64>,
+) -> Vector3<f64> {
     let r2 = r_b.norm_squared();
     let k = 3.0 * mu / (r2 * r2 * r2.sqrt());
     k * r_b.cross(&(inertia * r_b))

@@ -26,8 +26,8 @@ fn idx(n: usize, m: usize) -> usize {
 /// Days from 1970-01-01 to 1 January of `y` (Gregorian).
 fn jan1_days(y: i32) -> f64 {
     let y1 = (y - 1) as i64;
-    (365 * (y as i64 - 1970) + (y1 / 4 - 1969 / 4) - (y1 / 100 - 1969 / 100) + (y1 / 400 - 1969 / 400))
-        as f64
+    (365 * (y as i64 - 1970) + (y1 / 4 - 1969 / 4) - (y1 / 100 - 1969 / 100)
+        + (y1 / 400 - 1969 / 400)) as f64
 }
 
 /// IGRF main field, coefficients resolved once for the run's date.
@@ -86,7 +86,11 @@ impl Igrf {
             ));
         }
         // Bracketing epochs; past 2015 the 2010-2015 trend is extrapolated (IGRF SV).
-        let k = (0..N_EPOCHS - 1).rev().find(|&k| days_since_1970 >= days[k]).unwrap_or(0).min(N_EPOCHS - 2);
+        let k = (0..N_EPOCHS - 1)
+            .rev()
+            .find(|&k| days_since_1970 >= days[k])
+            .unwrap_or(0)
+            .min(N_EPOCHS - 2);
         let span = days[k + 1] - days[k];
         let w = (days_since_1970 - days[k]) / span;
         let mut s = Self {
@@ -100,8 +104,8 @@ impl Igrf {
             k2: [0.0; NC],
             ks: [0.0; N_MAX + 1],
         };
-        for c in 0..NC {
-            let (a, b) = (table[c][k], table[c][k + 1]);
+        for (c, row) in table.iter().enumerate() {
+            let (a, b) = (row[k], row[k + 1]);
             s.g[c] = (1.0 - w) * a[0] + w * b[0];
             s.h[c] = (1.0 - w) * a[1] + w * b[1];
             s.gd[c] = (b[0] - a[0]) / span;
@@ -140,7 +144,11 @@ impl Igrf {
                     }
                 } else {
                     let j = idx(n - 1, m);
-                    let (pm2, dpm2) = if n >= m + 2 { (p[idx(n - 2, m)], dp[idx(n - 2, m)]) } else { (0.0, 0.0) };
+                    let (pm2, dpm2) = if n >= m + 2 {
+                        (p[idx(n - 2, m)], dp[idx(n - 2, m)])
+                    } else {
+                        (0.0, 0.0)
+                    };
                     let two_n1 = (2 * n - 1) as f64;
                     p[i] = (two_n1 * ct * p[j] - self.k1[i] * pm2) / self.k2[i];
                     dp[i] = (two_n1 * (ct * dp[j] - st * p[j]) - self.k1[i] * dpm2) / self.k2[i];

@@ -10,7 +10,22 @@
 
 use std::f64::consts::PI;
 
-use crate::rng::Gauss;
+use crate::rng::{Gauss, Streams};
+
+/// Spectrum of one gradiometer axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GradiometerSpec {
+    /// Flat root-PSD level in the MBW, units/rtHz.
+    pub s0: f64,
+    /// 1/f corner, Hz.
+    pub f_lo: f64,
+    /// f^2 corner, Hz.
+    pub f_hi: f64,
+    /// Sample period, s.
+    pub t: f64,
+    /// Std of the random constant bias.
+    pub bias_sigma: f64,
+}
 
 /// Gradiometer noise of one axis (eq. 9): flat level `s0` in the MBW, drift (random walk) with
 /// a 1/f root PSD that equals `s0` at `f_lo`, and an f^2 component that equals `s0` at `f_hi`:
@@ -30,32 +45,32 @@ pub struct GradiometerAxis {
 }
 
 impl GradiometerAxis {
-    /// An axis with flat level `s0` (units/rtHz), corners `f_lo`, `f_hi` (Hz), sample period
-    /// `t` (s), bias std `bias_sigma`, and three independent streams plus one for the bias.
-    pub fn new(
-        s0: f64,
-        f_lo: f64,
-        f_hi: f64,
-        t: f64,
-        bias_sigma: f64,
-        mut g_bias: Gauss,
-        mut g_diff: Gauss,
-        g_white: Gauss,
-        g_walk: Gauss,
-    ) -> Self {
+    /// An axis of the given spectrum; its four independent streams (bias, high-frequency,
+    /// white, drift) are `<streams_prefix>.bias`, `.hf`, `.white`, `.drift`.
+    pub fn new(spec: &GradiometerSpec, streams: &Streams, streams_prefix: &str) -> Self {
+        let g = |p: &str| streams.gauss(&format!("{streams_prefix}.{p}"));
+        let (mut g_bias, mut g_diff, g_white, g_walk) =
+            (g("bias"), g("hf"), g("white"), g("drift"));
+        let GradiometerSpec {
+            s0,
+            f_lo,
+            f_hi,
+            t,
+            bias_sigma,
+        } = *spec;
         let root2t = (2.0 * t).sqrt();
         // Random walk: s sqrt(2T)/(2 pi f T) = s0 f_lo/f at low f  =>  s = s0 f_lo 2 pi T / sqrt(2T).
         let walk_sigma = s0 * f_lo * 2.0 * PI * t / root2t;
         // Second difference: s sqrt(2T) (2 pi f T)^2 = s0 (f/f_hi)^2  =>  s = s0 / (sqrt(2T) (2 pi T f_hi)^2).
         let diff_sigma = s0 / (root2t * (2.0 * PI * t * f_hi).powi(2));
         // Prime the differencer so the first outputs are already stationary.
-        let w1 = g_diff.next();
-        let w2 = g_diff.next();
+        let w1 = g_diff.sample();
+        let w2 = g_diff.sample();
         Self {
             white_sigma: s0 / root2t,
             walk_sigma,
             diff_sigma,
-            bias: bias_sigma * g_bias.next(),
+            bias: bias_sigma * g_bias.sample(),
             walk: 0.0,
             w1,
             w2,
@@ -72,13 +87,13 @@ impl GradiometerAxis {
 
     /// Next error sample: bias + drift (b_h of eq. 9) + white + f^2 (v_h of eq. 9).
     #[inline]
-    pub fn next(&mut self) -> f64 {
-        self.walk += self.walk_sigma * self.g_walk.next();
-        let w = self.g_diff.next();
+    pub fn sample(&mut self) -> f64 {
+        self.walk += self.walk_sigma * self.g_walk.sample();
+        let w = self.g_diff.sample();
         let hf = self.diff_sigma * (w - 2.0 * self.w1 + self.w2);
         self.w2 = self.w1;
         self.w1 = w;
-        self.bias + self.walk + self.white_sigma * self.g_white.next() + hf
+        self.bias + self.walk + self.white_sigma * self.g_white.sample() + hf
     }
 
     /// Exact one-sided root PSD of [`Self::next`] minus its bias at frequency `f` (Hz, > 0).
@@ -106,7 +121,7 @@ impl GaussMarkov {
     /// Process sampled every `t` seconds.
     pub fn new(sigma: f64, tau: f64, t: f64, mut g: Gauss) -> Self {
         let phi = (-t / tau).exp();
-        let x = sigma * g.next();
+        let x = sigma * g.sample();
         Self {
             phi,
             drive: sigma * (1.0 - phi * phi).sqrt(),
@@ -122,8 +137,8 @@ impl GaussMarkov {
 
     /// Advance one sample and return the new value.
     #[inline]
-    pub fn next(&mut self) -> f64 {
-        self.x = self.phi * self.x + self.drive * self.g.next();
+    pub fn sample(&mut self) -> f64 {
+        self.x = self.phi * self.x + self.drive * self.g.sample();
         self.x
     }
 }
@@ -148,7 +163,7 @@ impl White {
 
     /// Next sample.
     #[inline]
-    pub fn next(&mut self) -> f64 {
-        self.sigma * self.g.next()
+    pub fn sample(&mut self) -> f64 {
+        self.sigma * self.g.sample()
     }
 }

@@ -6,12 +6,12 @@ use crate::actuators::{Ita, Mta};
 use crate::aero::{drag_force, Atmosphere};
 use crate::config::{frames_of, PlantConfig};
 use crate::dynamics::{euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, State};
-use crate::earth::{geodetic, r_earth, Epoch, R_EQUATOR};
+use crate::earth::{geodetic, r_earth, Epoch, R_EQUATOR, WGS84_F};
 use crate::gravity::{gravity_gradient_torque, Gravity};
 use crate::magnetic::Igrf;
 use crate::noise::GaussMarkov;
 use crate::rng::Streams;
-use crate::sensors::{GpsFix, Gps, Gradiometer, StarTrackers};
+use crate::sensors::{Gps, GpsFix, Gradiometer, StarTrackers};
 use crate::{SimError, EARTH_RATE};
 use dfac_ipc::{sensor_valid, CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S, N_MTA};
 
@@ -28,11 +28,15 @@ struct Sampled<T> {
 
 impl<T> Sampled<T>
 where
-    T: Copy + core::ops::Sub<Output = T> + core::ops::Add<Output = T> + core::ops::Mul<f64, Output = T>,
+    T: Copy
+        + core::ops::Sub<Output = T>
+        + core::ops::Add<Output = T>
+        + core::ops::Mul<f64, Output = T>,
 {
     #[inline]
     fn at(&self, t: f64) -> T {
-        self.v_last + (self.v_last - self.v_prev) * ((t - self.t_last) / (self.t_last - self.t_prev))
+        self.v_last
+            + (self.v_last - self.v_prev) * ((t - self.t_last) / (self.t_last - self.t_prev))
     }
 
     /// Add a sample; one at the time of the last (predicted) sample replaces it.
@@ -90,7 +94,10 @@ pub struct Plant {
 
 impl std::fmt::Debug for Plant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Plant").field("frame", &self.frame).field("state", &self.state).finish_non_exhaustive()
+        f.debug_struct("Plant")
+            .field("frame", &self.frame)
+            .field("state", &self.state)
+            .finish_non_exhaustive()
     }
 }
 
@@ -129,7 +136,9 @@ impl Plant {
         let u = o.argument_of_latitude_deg.to_radians();
         let p = Vector3::new(raan.cos(), raan.sin(), 0.0);
         let q = Vector3::new(-inc.cos() * raan.sin(), inc.cos() * raan.cos(), inc.sin());
-        let a = R_EQUATOR + o.altitude_km * 1e3;
+        // Mean geodetic altitude over the orbit: the ellipsoid radius R_eq (1 - f sin^2 lat)
+        // averages sin^2 lat = sin^2 i / 2 over a circular orbit.
+        let a = R_EQUATOR * (1.0 - WGS84_F * 0.5 * inc.sin().powi(2)) + o.altitude_km * 1e3;
         let r = a * (u.cos() * p + u.sin() * q);
         let g = r_earth(theta0) * gravity.accel_ef(&(r_earth(theta0).transpose() * r));
         // Speed for a circular orbit in the actual radial gravity (not only mu/r^2).
@@ -162,16 +171,29 @@ impl Plant {
             gradiometer: Gradiometer::new(&cfg.gradiometer, &streams),
             gps: Gps::new(&cfg.gps, &streams),
             stus: StarTrackers::new(&cfg.star_tracker, &streams),
-            density_var: GaussMarkov::new(atm.variability_sigma, atm.variability_tau_s, dt, streams.gauss("atmosphere.variability")),
+            density_var: GaussMarkov::new(
+                atm.variability_sigma,
+                atm.variability_tau_s,
+                dt,
+                streams.gauss("atmosphere.variability"),
+            ),
             density: Sampled {
-                interval: frames_of("plant.atmosphere.update_interval_s", atm.update_interval_s, true)?,
+                interval: frames_of(
+                    "plant.atmosphere.update_interval_s",
+                    atm.update_interval_s,
+                    true,
+                )?,
                 t_prev: 0.0,
                 v_prev: 0.0,
                 t_last: 0.0,
                 v_last: 0.0,
             },
             field: Sampled {
-                interval: frames_of("plant.magnetic.update_interval_s", cfg.magnetic.update_interval_s, true)?,
+                interval: frames_of(
+                    "plant.magnetic.update_interval_s",
+                    cfg.magnetic.update_interval_s,
+                    true,
+                )?,
                 t_prev: 0.0,
                 v_prev: Vector3::zeros(),
                 t_last: 0.0,
@@ -191,7 +213,10 @@ impl Plant {
         // Taylor-predicted position (error ~ jerk h^3 / 6 ~ mm); the first refresh replaces it.
         // Forward, not backward: a run starting at midnight would otherwise sample the previous
         // day, where NRLMSISE-00's day-of-year terms jump.
-        for (cache_interval, is_density) in [(plant.density.interval, true), (plant.field.interval, false)] {
+        for (cache_interval, is_density) in [
+            (plant.density.interval, true),
+            (plant.field.interval, false),
+        ] {
             if cache_interval == 0 {
                 continue;
             }
@@ -278,7 +303,14 @@ impl Plant {
     /// Right-hand side at absolute time `t` for state `s`; accumulates frame means with weight
     /// `wgt` (RK4 stage weight divided by the number of sub-steps).
     #[inline]
-    fn loads(&mut self, t: f64, s: &State, inp: &FrameInputs, wgt: f64, means: &mut Means) -> Loads {
+    fn loads(
+        &mut self,
+        t: f64,
+        s: &State,
+        inp: &FrameInputs,
+        wgt: f64,
+        means: &mut Means,
+    ) -> Loads {
         let re = r_earth(self.theta(t));
         let r_ef = re.transpose() * s.r;
         let g = re * self.gravity.accel_ef(&r_ef);
@@ -343,7 +375,7 @@ impl Plant {
             self.cost.field_calls += 1;
         }
         let density_mult = 1.0 + self.density_var.value();
-        self.density_var.next();
+        self.density_var.sample();
 
         let ita = self.ita.deliver(cmd.ita_thrust);
         let mta = self.mta.deliver(&cmd.mta_thrust);
@@ -367,7 +399,9 @@ impl Plant {
         for k in 0..self.substeps {
             let ts = inp.t0 + k as f64 * h;
             let s = self.state;
-            self.state = rk4_step(&s, h, &inertia, |dt, st, w| self.loads(ts + dt, st, &inp, w * inv_sub, &mut means));
+            self.state = rk4_step(&s, h, &inertia, |dt, st, w| {
+                self.loads(ts + dt, st, &inp, w * inv_sub, &mut means)
+            });
         }
         self.frame += 1;
         let w_dot = (self.state.w - w0) / FRAME_PERIOD_S;
@@ -440,6 +474,7 @@ impl Plant {
             attitude: [q.w, q.i, q.j, q.k],
             omega: s.w.into(),
             accel_lorf: means.a_lorf.into(),
+            accel_body: means.a_body.into(),
             omega_dot: (*w_dot).into(),
             delta_omega: delta_omega.into(),
             euler,
@@ -454,25 +489,35 @@ impl Plant {
         (sensors, truth)
     }
 
-    /// Mean along-track drag over one orbit of the initial circular orbit, attitude on LORF,
-    /// no density variability, N: the open-loop ITA level ("held at the mean drag").
-    pub fn orbit_mean_drag(&self) -> f64 {
+    /// Along-track drag at `samples` points evenly spaced over one revolution of the initial
+    /// circular orbit, attitude on LORF, no density variability, N. The orbit is rotated
+    /// rigidly about its normal (J2 moves it by ~0.07 deg in one revolution, negligible here).
+    pub fn drag_along_initial_orbit(&self, samples: usize) -> Vec<f64> {
         let (r0, v0) = (self.state.r, self.state.v);
-        let h = r0.cross(&v0).normalize();
+        let h = nalgebra::Unit::new_normalize(r0.cross(&v0));
         let n = orbit_rate(&r0, &v0);
-        const K: usize = 180;
-        let mut sum = 0.0;
-        for k in 0..K {
-            let u = k as f64 * std::f64::consts::TAU / K as f64;
-            let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(h), u);
-            let (r, v) = (rot * r0, rot * v0);
-            let t = u / n;
-            let rho = self.density_exact(t, &r);
-            let r_o = lorf(&r, &v);
-            let v_rel = v - Vector3::new(-EARTH_RATE * r.y, EARTH_RATE * r.x, 0.0);
-            let f = drag_force(rho, self.cd, &self.areas, &(r_o.transpose() * v_rel));
-            sum += -f.x;
-        }
-        sum / K as f64
+        (0..samples)
+            .map(|k| {
+                let u = k as f64 * std::f64::consts::TAU / samples as f64;
+                let rot = nalgebra::Rotation3::from_axis_angle(&h, u);
+                let (r, v) = (rot * r0, rot * v0);
+                let rho = self.density_exact(u / n, &r);
+                let v_rel = v - Vector3::new(-EARTH_RATE * r.y, EARTH_RATE * r.x, 0.0);
+                -drag_force(
+                    rho,
+                    self.cd,
+                    &self.areas,
+                    &(lorf(&r, &v).transpose() * v_rel),
+                )
+                .x
+            })
+            .collect()
+    }
+
+    /// Mean of [`Self::drag_along_initial_orbit`] over 180 points, N: the open-loop ITA level
+    /// ("held at the mean drag").
+    pub fn orbit_mean_drag(&self) -> f64 {
+        let d = self.drag_along_initial_orbit(180);
+        d.iter().sum::<f64>() / d.len() as f64
     }
 }

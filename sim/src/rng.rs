@@ -38,7 +38,7 @@ pub struct Gauss(ChaCha8Rng);
 impl Gauss {
     /// Next N(0, 1) sample.
     #[inline]
-    pub fn next(&mut self) -> f64 {
+    pub fn sample(&mut self) -> f64 {
         StandardNormal.sample(&mut self.0)
     }
 }
@@ -50,16 +50,20 @@ mod tests {
     #[test]
     fn streams_are_reproducible_and_independent() {
         let s = Streams::new(7);
-        let a: Vec<f64> = (0..4).map({
-            let mut g = s.gauss("a");
-            move |_| g.next()
-        }).collect();
-        let a2: Vec<f64> = (0..4).map({
-            let mut g = Streams::new(7).gauss("a");
-            move |_| g.next()
-        }).collect();
-        let b = Streams::new(7).gauss("b").next();
-        let other_seed = Streams::new(8).gauss("a").next();
+        let a: Vec<f64> = (0..4)
+            .map({
+                let mut g = s.gauss("a");
+                move |_| g.sample()
+            })
+            .collect();
+        let a2: Vec<f64> = (0..4)
+            .map({
+                let mut g = Streams::new(7).gauss("a");
+                move |_| g.sample()
+            })
+            .collect();
+        let b = Streams::new(7).gauss("b").sample();
+        let other_seed = Streams::new(8).gauss("a").sample();
         assert_eq!(a, a2);
         assert_ne!(a[0], b);
         assert_ne!(a[0], other_seed);

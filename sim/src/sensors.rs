@@ -2,9 +2,9 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::config::{GpsConfig, GradiometerConfig, StarTrackerConfig};
 use crate::config::frames_of;
-use crate::noise::{GradiometerAxis, White};
+use crate::config::{GpsConfig, GradiometerConfig, StarTrackerConfig};
+use crate::noise::{GradiometerAxis, GradiometerSpec, White};
 use crate::rng::Streams;
 use dfac_ipc::FRAME_PERIOD_S;
 
@@ -23,19 +23,15 @@ pub struct Gradiometer {
 impl Gradiometer {
     /// From scenario parameters.
     pub fn new(cfg: &GradiometerConfig, streams: &Streams) -> Self {
-        let axis = |kind: &str, c: usize, s0: f64, bias: f64| {
-            let n = |p: &str| streams.gauss(&format!("grad.{kind}.{}.{p}", AXES[c]));
-            GradiometerAxis::new(
+        let axis = |kind: &str, c: usize, s0: f64, bias_sigma: f64| {
+            let spec = GradiometerSpec {
                 s0,
-                cfg.corner_low_hz,
-                cfg.corner_high_hz,
-                FRAME_PERIOD_S,
-                bias,
-                n("bias"),
-                n("hf"),
-                n("white"),
-                n("drift"),
-            )
+                f_lo: cfg.corner_low_hz,
+                f_hi: cfg.corner_high_hz,
+                t: FRAME_PERIOD_S,
+                bias_sigma,
+            };
+            GradiometerAxis::new(&spec, streams, &format!("grad.{kind}.{}", AXES[c]))
         };
         Self {
             linear: core::array::from_fn(|c| axis("lin", c, cfg.linear_noise, cfg.linear_bias)),
@@ -46,8 +42,8 @@ impl Gradiometer {
     /// Measure the frame-mean linear and angular accelerations (body axes).
     pub fn measure(&mut self, a_lin: &Vector3<f64>, a_ang: &Vector3<f64>) -> ([f64; 3], [f64; 3]) {
         (
-            core::array::from_fn(|c| a_lin[c] + self.linear[c].next()),
-            core::array::from_fn(|c| a_ang[c] + self.angular[c].next()),
+            core::array::from_fn(|c| a_lin[c] + self.linear[c].sample()),
+            core::array::from_fn(|c| a_ang[c] + self.angular[c].sample()),
         )
     }
 }
@@ -83,10 +79,16 @@ impl Gps {
             latency,
             pending: None,
             pos_noise: core::array::from_fn(|c| {
-                White::from_sigma(cfg.position_sigma_m, streams.gauss(&format!("gps.pos.{}", AXES[c])))
+                White::from_sigma(
+                    cfg.position_sigma_m,
+                    streams.gauss(&format!("gps.pos.{}", AXES[c])),
+                )
             }),
             vel_noise: core::array::from_fn(|c| {
-                White::from_sigma(cfg.velocity_sigma_m_s, streams.gauss(&format!("gps.vel.{}", AXES[c])))
+                White::from_sigma(
+                    cfg.velocity_sigma_m_s,
+                    streams.gauss(&format!("gps.vel.{}", AXES[c])),
+                )
             }),
         }
     }
@@ -98,8 +100,8 @@ impl Gps {
         if i % self.period == 0 {
             let fix = GpsFix {
                 time: i as f64 * FRAME_PERIOD_S,
-                position: core::array::from_fn(|c| r[c] + self.pos_noise[c].next()),
-                velocity: core::array::from_fn(|c| v[c] + self.vel_noise[c].next()),
+                position: core::array::from_fn(|c| r[c] + self.pos_noise[c].sample()),
+                velocity: core::array::from_fn(|c| v[c] + self.vel_noise[c].sample()),
             };
             self.pending = Some((i + self.latency, fix));
         }
@@ -123,18 +125,25 @@ struct StarTracker {
 impl StarTracker {
     fn new(name: &str, sigma_urad: &[f64; 3], mis_urad: f64, streams: &Streams) -> Self {
         let mut m = streams.gauss(&format!("stu.{name}.misalignment"));
-        let mis = Vector3::new(m.next(), m.next(), m.next()) * mis_urad * 1e-6;
+        let mis = Vector3::new(m.sample(), m.sample(), m.sample()) * mis_urad * 1e-6;
         Self {
             misalignment: UnitQuaternion::from_scaled_axis(mis),
             noise: core::array::from_fn(|c| {
-                White::from_sigma(sigma_urad[c] * 1e-6, streams.gauss(&format!("stu.{name}.noise.{}", AXES[c])))
+                White::from_sigma(
+                    sigma_urad[c] * 1e-6,
+                    streams.gauss(&format!("stu.{name}.noise.{}", AXES[c])),
+                )
             }),
         }
     }
 
     /// Q_S = Q (x) Q_Sv with Q_Sv = misalignment (x) noise (small rotations in body axes).
     fn measure(&mut self, q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-        let n = Vector3::new(self.noise[0].next(), self.noise[1].next(), self.noise[2].next());
+        let n = Vector3::new(
+            self.noise[0].sample(),
+            self.noise[1].sample(),
+            self.noise[2].sample(),
+        );
         q * self.misalignment * UnitQuaternion::from_scaled_axis(n)
     }
 }
@@ -155,7 +164,8 @@ impl StarTrackers {
                 StarTracker::new("a", &cfg.noise_a_urad, cfg.misalignment_urad, streams),
                 StarTracker::new("b", &cfg.noise_b_urad, cfg.misalignment_urad, streams),
             ],
-            switch_frame: (cfg.switch_at_s >= 0.0).then(|| (cfg.switch_at_s / FRAME_PERIOD_S).ceil() as u64),
+            switch_frame: (cfg.switch_at_s >= 0.0)
+                .then(|| (cfg.switch_at_s / FRAME_PERIOD_S).ceil() as u64),
             outage_frames: (cfg.switch_outage_s / FRAME_PERIOD_S).ceil() as u64,
         }
     }

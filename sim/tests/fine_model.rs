@@ -7,7 +7,10 @@ mod common {
     pub fn default_config() -> PlantConfig {
         let text = include_str!("../../scenarios/default.toml");
         let table: toml::Table = toml::from_str(text).expect("default scenario parses");
-        table["plant"].clone().try_into().expect("plant section deserialises")
+        table["plant"]
+            .clone()
+            .try_into()
+            .expect("plant section deserialises")
     }
 }
 
@@ -102,7 +105,11 @@ mod orbit {
         // Least-squares slope removes the twice-per-orbit short-period oscillation of the node.
         let m = ts.len() as f64;
         let (tm, om) = (ts.iter().sum::<f64>() / m, nodes.iter().sum::<f64>() / m);
-        let num: f64 = ts.iter().zip(&nodes).map(|(t, o)| (t - tm) * (o - om)).sum();
+        let num: f64 = ts
+            .iter()
+            .zip(&nodes)
+            .map(|(t, o)| (t - tm) * (o - om))
+            .sum();
         let den: f64 = ts.iter().map(|t| (t - tm).powi(2)).sum();
         let rate_deg_day = (num / den).to_degrees() * 86_400.0;
         // First-order secular theory on osculating (not mean) initial elements: the two differ
@@ -124,13 +131,22 @@ mod orbit {
         })
         .unwrap();
         let r = R_E + 250e3;
-        for (lat, lon) in [(0.0f64, 0.0f64), (45.0, 100.0), (-80.0, -30.0), (89.0, 170.0)] {
+        for (lat, lon) in [
+            (0.0f64, 0.0f64),
+            (45.0, 100.0),
+            (-80.0, -30.0),
+            (89.0, 170.0),
+        ] {
             let (la, lo) = (lat.to_radians(), lon.to_radians());
             let p = r * Vector3::new(la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin());
             let g = g10.accel_ef(&p);
             let point = MU / (r * r); // 9.07 m/s^2
-            // J2 changes |g| by at most 1.5 J2 (R/r)^2 * 2 ~ 0.3 %; higher terms by ~1e-4 m/s^2.
-            assert!(((g.norm() - point) / point).abs() < 5e-3, "|g| = {} at {lat},{lon}", g.norm());
+                                      // J2 changes |g| by at most 1.5 J2 (R/r)^2 * 2 ~ 0.3 %; higher terms by ~1e-4 m/s^2.
+            assert!(
+                ((g.norm() - point) / point).abs() < 5e-3,
+                "|g| = {} at {lat},{lon}",
+                g.norm()
+            );
             // Points down to within the J2 deflection (~0.2 deg).
             assert!(g.normalize().dot(&-p.normalize()) > (0.3f64).to_radians().cos());
         }
@@ -177,7 +193,15 @@ mod igrf {
         let y = decimal_year.floor() as i32;
         let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
         let len = if leap { 366.0 } else { 365.0 };
-        let jan1 = (1970..y).map(|k| if (k % 4 == 0 && k % 100 != 0) || k % 400 == 0 { 366.0 } else { 365.0 }).sum::<f64>();
+        let jan1 = (1970..y)
+            .map(|k| {
+                if (k % 4 == 0 && k % 100 != 0) || k % 400 == 0 {
+                    366.0
+                } else {
+                    365.0
+                }
+            })
+            .sum::<f64>();
         jan1 + (decimal_year - y as f64) * len
     }
 
@@ -204,7 +228,7 @@ mod igrf {
     #[test]
     fn dipole_strength_and_date_range() {
         let igrf = Igrf::new(1, 14_549.0).unwrap(); // 2009-11-01
-        // Equatorial dipole field at the surface, g10 ~ -29,500 nT: |B_theta| ~ |g10|.
+                                                    // Equatorial dipole field at the surface, g10 ~ -29,500 nT: |B_theta| ~ |g10|.
         let b = igrf.spherical(6_371_200.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0);
         assert!((b[1].abs() - 29_500.0).abs() < 2_000.0, "{b:?}");
         let e = Igrf::new(13, 20_000.0).unwrap_err().to_string(); // 2024
@@ -249,7 +273,8 @@ mod plant {
         for (f, tag, pos) in arrivals {
             assert!((tag - (f - 2) as f64 * 0.1).abs() < 1e-12);
             let r = truth_at[&(f - 2)].r;
-            let err = ((pos[0] - r.x).powi(2) + (pos[1] - r.y).powi(2) + (pos[2] - r.z).powi(2)).sqrt();
+            let err =
+                ((pos[0] - r.x).powi(2) + (pos[1] - r.y).powi(2) + (pos[2] - r.z).powi(2)).sqrt();
             // 2 m per axis: the 3-D error is below 6 sigma-per-axis with overwhelming odds.
             assert!(err < 12.0, "GPS error {err} m");
         }
@@ -358,5 +383,85 @@ mod plant {
         // move any cell by more than 1 %.
         assert!(da < 8e-11, "max accel difference {da:e} m/s^2");
         assert!(dw < 8e-11, "max angular accel difference {dw:e} rad/s^2");
+    }
+}
+
+mod drag {
+    use super::common::default_config;
+    use dfac_sim::config::SolarPreset;
+    use dfac_sim::Plant;
+
+    /// (min, max, mean) along-track drag in mN along one revolution of the default orbit,
+    /// computed independently with pymsis 0.13.0 (NRL's NRLMSISE-00 Fortran, version=0) for
+    /// A = 1.1 m^2 and Cd 2.3, 2.6, 3.0 (script: tools/refgen/dragcheck.py). PARAMETERS.md's
+    /// "expected" ranges (worst 6.3..12.8 mN, max/min 1.5..1.8) are not reproduced by NRLMSISE-00
+    /// for a 250 km mean-altitude orbit: they correspond to a constant ~265-270 km. These
+    /// independent figures replace them (see the closing note of the fine-model issue).
+    const PYMSIS: [(SolarPreset, [[f64; 3]; 3]); 3] = [
+        (
+            SolarPreset::Low,
+            [[1.91, 4.53, 3.01], [2.16, 5.13, 3.40], [2.49, 5.91, 3.93]],
+        ),
+        (
+            SolarPreset::Mean,
+            [[4.83, 9.57, 6.98], [5.46, 10.81, 7.89], [6.30, 12.48, 9.10]],
+        ),
+        (
+            SolarPreset::Worst,
+            [
+                [8.51, 17.71, 12.86],
+                [9.62, 20.02, 14.54],
+                [11.10, 23.10, 16.77],
+            ],
+        ),
+    ];
+
+    fn stats(solar: SolarPreset, frontal_only: bool) -> (f64, f64, f64) {
+        let mut cfg = default_config();
+        cfg.atmosphere.solar = solar;
+        if frontal_only {
+            cfg.spacecraft.areas_m2 = [1.1, 0.0, 0.0];
+        }
+        let d = Plant::new(&cfg, 1).unwrap().drag_along_initial_orbit(3600);
+        let lo = d.iter().cloned().fold(f64::INFINITY, f64::min) * 1e3;
+        let hi = d.iter().cloned().fold(0.0, f64::max) * 1e3;
+        (lo, hi, d.iter().sum::<f64>() / d.len() as f64 * 1e3)
+    }
+
+    #[test]
+    fn drag_matches_independent_nrlmsise_along_the_orbit() {
+        for (solar, [_, cd26, _]) in PYMSIS {
+            let (lo, hi, mean) = stats(solar, true);
+            // tobari is within 0.9 % of pymsis (PARAMETERS.md); |v_x/v| < 1 with co-rotation
+            // trims the frontal projection by < 0.2 %; the reference is rounded to 0.01 mN.
+            for (ours, reference) in [(lo, cd26[0]), (hi, cd26[1]), (mean, cd26[2])] {
+                assert!(
+                    ((ours - reference) / reference).abs() < 0.012,
+                    "{solar:?}: {ours} vs {reference} mN"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn drag_range_per_solar_preset_within_expected() {
+        // With the full attitude-dependent area the cross-wind of the co-rotating atmosphere
+        // adds lateral area (up to +11 % at the equator); the range must still lie inside the
+        // NRLMSISE-00 span over Cd 2.3..3.0 at A = 1.1 m^2, PARAMETERS.md's own definition.
+        for (solar, [cd23, _, cd30]) in PYMSIS {
+            let (lo, hi, _) = stats(solar, false);
+            assert!(
+                lo >= cd23[0] && hi <= cd30[1],
+                "{solar:?}: {lo}..{hi} mN outside {}..{}",
+                cd23[0],
+                cd30[1]
+            );
+            // Orbit max/min: altitude (239.5..260.5 km geodetic) and latitude drive it to ~2.
+            assert!(
+                (1.9..2.7).contains(&(hi / lo)),
+                "{solar:?}: max/min {}",
+                hi / lo
+            );
+        }
     }
 }

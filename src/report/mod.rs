@@ -1,0 +1,431 @@
+//! The run report: spectra (Welch), TABLE 1 cells, SVG figures with their data as CSV,
+//! `summary.json` and `report.md`.
+//!
+//! Spectra are of truth signals from the plant, per axis, after `report.transient_s`
+//! (PARAMETERS.md: verification is on truth, after the initial transient). The Welch segment
+//! is `report.welch_nperseg` samples, or the largest power of two that fits a shorter run; the
+//! settings used are recorded in `summary.json`.
+
+pub mod psd;
+pub mod svg;
+pub mod table1;
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use serde::Serialize;
+
+use crate::runner::RunOutcome;
+use crate::scenario::Scenario;
+use psd::{Psd, Welch, WelchConfig};
+use svg::{MaskShape, Plot, Series};
+use table1::{Cell, Variable};
+
+const FS: f64 = 1.0 / dfac_ipc::FRAME_PERIOD_S;
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// Welch settings as used, for `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct WelchUsed {
+    /// Sampling frequency, Hz.
+    pub fs_hz: f64,
+    /// Segment length, samples.
+    pub nperseg: usize,
+    /// Overlap, samples.
+    pub noverlap: usize,
+    /// Segments averaged.
+    pub segments: usize,
+    /// Frequency resolution, Hz.
+    pub df_hz: f64,
+    /// Samples analysed (after the transient).
+    pub samples: usize,
+    /// Transient excluded, s.
+    pub transient_s: f64,
+    /// Window, detrend and scaling, as scipy.signal.welch names them.
+    pub method: &'static str,
+}
+
+/// Drag statistics over the run (Fig. 1).
+#[derive(Clone, Debug, Serialize)]
+pub struct DragStats {
+    /// Mean along-track drag, mN.
+    pub mean_mn: f64,
+    /// Minimum, mN.
+    pub min_mn: f64,
+    /// Maximum, mN.
+    pub max_mn: f64,
+    /// Max / min.
+    pub max_over_min: f64,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Tool and version.
+    pub tool: String,
+    /// `open_loop` or `closed_loop`.
+    pub mode: &'static str,
+    /// Scenario name.
+    pub scenario: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Solar preset.
+    pub solar: &'static str,
+    /// Frames simulated.
+    pub frames: u64,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall time of the simulation loop, s.
+    pub wall_time_s: f64,
+    /// Simulated / wall time.
+    pub real_time_factor: f64,
+    /// Open-loop ITA thrust, N.
+    pub ita_open_loop_thrust_n: f64,
+    /// SHA-256 of the command stream (compare runs with it).
+    pub command_hash: String,
+    /// SHA-256 of the sensor and truth streams.
+    pub telemetry_hash: String,
+    /// Welch settings used.
+    pub welch: WelchUsed,
+    /// Along-track drag.
+    pub drag: DragStats,
+    /// TABLE 1 cells (informative in open loop).
+    pub table1: Vec<Cell>,
+    /// Files written.
+    pub files: Vec<String>,
+}
+
+fn pow2_floor(n: usize) -> usize {
+    if n == 0 {
+        0
+    } else {
+        1 << (usize::BITS - 1 - n.leading_zeros())
+    }
+}
+
+/// Write a CSV of spectra: frequency then one column per series.
+fn write_psd_csv(
+    path: &Path,
+    header: &[&str],
+    freqs: &[f64],
+    cols: &[Vec<f64>],
+) -> anyhow::Result<()> {
+    let mut s = String::with_capacity(freqs.len() * 16 * (cols.len() + 1));
+    s.push_str(&header.join(","));
+    s.push('\n');
+    for (k, f) in freqs.iter().enumerate() {
+        let _ = write!(s, "{f:.9e}");
+        for c in cols {
+            let _ = write!(s, ",{:.9e}", c[k]);
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+struct Figures<'a> {
+    out: &'a Path,
+    files: Vec<String>,
+}
+
+impl Figures<'_> {
+    fn save(&mut self, name: &str, plot: &Plot) -> anyhow::Result<()> {
+        let path = self.out.join(name);
+        plot.save(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        self.files.push(name.to_string());
+        Ok(())
+    }
+
+    fn csv(
+        &mut self,
+        name: &str,
+        header: &[&str],
+        freqs: &[f64],
+        cols: &[Vec<f64>],
+    ) -> anyhow::Result<()> {
+        write_psd_csv(&self.out.join(name), header, freqs, cols)?;
+        self.files.push(name.to_string());
+        Ok(())
+    }
+}
+
+/// Root PSD of one series, scaled.
+fn root(psd: &Psd, scale: f64) -> Vec<f64> {
+    psd.root().into_iter().map(|v| v * scale).collect()
+}
+
+/// Analyse a run and write the report files into `out`.
+pub fn write(
+    scn: &Scenario,
+    run: &RunOutcome,
+    out: &Path,
+    mode: &'static str,
+) -> anyhow::Result<Summary> {
+    let skip = ((scn.report.transient_s / dfac_ipc::FRAME_PERIOD_S).round() as usize)
+        .min(run.columns.drag_along.len());
+    let samples = run.columns.drag_along.len() - skip;
+    let nperseg = scn.report.welch_nperseg.min(pow2_floor(samples));
+    anyhow::ensure!(
+        nperseg >= 16,
+        "run too short for spectra: {samples} samples after the {} s transient (need at least 16)",
+        scn.report.transient_s
+    );
+    let noverlap = ((nperseg as f64 * scn.report.welch_overlap).round() as usize).min(nperseg - 1);
+    let cfg = WelchConfig::new(FS, nperseg, noverlap);
+    let mut welch = Welch::new(cfg).context("Welch configuration")?;
+    let mut spectrum = |x: &[f64]| welch.psd(&x[skip..]).context("Welch PSD");
+    let c = &run.columns;
+    let mut figs = Figures {
+        out,
+        files: vec!["scenario.toml".into()],
+    };
+    if out.join("telemetry.csv").exists() {
+        figs.files.push("telemetry.csv".into());
+    }
+
+    // Fig. 1: along-track drag, time history and root PSD against the acceleration bound in
+    // force units (m * TABLE 1 a).
+    let drag_psd = spectrum(&c.drag_along)?;
+    let hours: Vec<f64> = (1..=c.drag_along.len())
+        .map(|i| i as f64 * dfac_ipc::FRAME_PERIOD_S / 3600.0)
+        .collect();
+    let decim = (c.drag_along.len() / 4000).max(1);
+    let (th, tv): (Vec<f64>, Vec<f64>) = hours
+        .iter()
+        .zip(&c.drag_along)
+        .step_by(decim)
+        .map(|(h, d)| (*h, d * 1e3))
+        .unzip();
+    figs.save(
+        "fig1_drag_time.svg",
+        &Plot::new("Along-track drag (Fig. 1 left)", "time [h]", "drag [mN]")
+            .with_series(Series::line("drag", th.clone(), tv.clone())),
+    )?;
+    figs.csv("fig1_drag_time.csv", &["time_h", "drag_mn"], &th, &[tv])?;
+    let mass = scn.plant.spacecraft.mass_kg;
+    let (mx, my) = Variable::A.mask(FS, drag_psd.freqs[1]);
+    let mask_force: Vec<f64> = my.iter().map(|b| b * mass * 1e3).collect();
+    let drag_root = root(&drag_psd, 1e3);
+    figs.save(
+        "fig1_drag_psd.svg",
+        &Plot::new(
+            "Along-track drag root PSD (Fig. 1 right)",
+            "frequency [Hz]",
+            "mN/rtHz",
+        )
+        .log_log()
+        .with_series(Series::line(
+            "drag",
+            drag_psd.freqs.clone(),
+            drag_root.clone(),
+        ))
+        .with_series(Series::mask(
+            "TABLE 1 a x mass",
+            mx,
+            mask_force,
+            MaskShape::Stepped,
+        )),
+    )?;
+    figs.csv(
+        "fig1_drag_psd.csv",
+        &["freq_hz", "drag_mn_rthz"],
+        &drag_psd.freqs,
+        &[drag_root],
+    )?;
+
+    // Fig. 2: gradiometer noise (measurement minus truth) against the acceleration bounds.
+    for (kind, cols, var, unit, file) in [
+        (
+            "linear",
+            &c.grad_err_lin,
+            Variable::A,
+            "um/s^2/rtHz",
+            "fig2_gradiometer_linear",
+        ),
+        (
+            "angular",
+            &c.grad_err_ang,
+            Variable::OmegaDot,
+            "urad/s^2/rtHz",
+            "fig2_gradiometer_angular",
+        ),
+    ] {
+        let mut plot = Plot::new(
+            format!("Gradiometer {kind} noise root PSD (Fig. 2)"),
+            "frequency [Hz]",
+            unit,
+        )
+        .log_log();
+        let mut freqs = Vec::new();
+        let mut data = Vec::new();
+        for (k, axis) in AXES.iter().enumerate() {
+            let p = spectrum(&cols[k])?;
+            let r = root(&p, 1e6);
+            plot.push(Series::line(
+                format!("{kind} {axis}"),
+                p.freqs.clone(),
+                r.clone(),
+            ));
+            freqs = p.freqs;
+            data.push(r);
+        }
+        let (mx, my) = var.mask(FS, freqs[1]);
+        plot.push(Series::mask(
+            format!("TABLE 1 {}", var.name()),
+            mx,
+            my.iter().map(|b| b * 1e6).collect(),
+            MaskShape::Stepped,
+        ));
+        figs.save(&format!("{file}.svg"), &plot)?;
+        figs.csv(
+            &format!("{file}.csv"),
+            &["freq_hz", "x", "y", "z"],
+            &freqs,
+            &data,
+        )?;
+    }
+
+    // TABLE 1 cells on truth.
+    let mut table = Vec::new();
+    for var in Variable::ALL {
+        let cols = match var {
+            Variable::A => &c.a,
+            Variable::OmegaDot => &c.omega_dot,
+            Variable::DeltaOmega => &c.delta_omega,
+            Variable::Q => &c.q,
+        };
+        for (k, col) in cols.iter().enumerate() {
+            table.extend(table1::judge(var, k, &spectrum(col)?, FS));
+        }
+    }
+
+    let seg = drag_psd.segments;
+    let d = &c.drag_along[skip..];
+    let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+    for &v in d {
+        lo = lo.min(v);
+        hi = hi.max(v);
+        sum += v;
+    }
+    figs.files.push("report.md".into());
+    figs.files.push("summary.json".into());
+    let summary = Summary {
+        tool: format!("dfac {}", env!("CARGO_PKG_VERSION")),
+        mode,
+        scenario: scn.run.name.clone(),
+        seed: scn.run.seed,
+        solar: scn.plant.atmosphere.solar.name(),
+        frames: run.frames,
+        sim_time_s: run.sim_time_s,
+        wall_time_s: run.wall_time_s,
+        real_time_factor: run.sim_time_s / run.wall_time_s.max(1e-9),
+        ita_open_loop_thrust_n: run.ita_thrust_n,
+        command_hash: run.command_hash.clone(),
+        telemetry_hash: run.telemetry_hash.clone(),
+        welch: WelchUsed {
+            fs_hz: FS,
+            nperseg,
+            noverlap,
+            segments: seg,
+            df_hz: FS / nperseg as f64,
+            samples,
+            transient_s: scn.report.transient_s,
+            method:
+                "window=hann (periodic), detrend=constant, scaling=density, one-sided, average=mean",
+        },
+        drag: DragStats {
+            mean_mn: sum / d.len() as f64 * 1e3,
+            min_mn: lo * 1e3,
+            max_mn: hi * 1e3,
+            max_over_min: hi / lo,
+        },
+        table1: table,
+        files: figs.files,
+    };
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )
+    .context("writing summary.json")?;
+    std::fs::write(out.join("report.md"), markdown(&summary)).context("writing report.md")?;
+    Ok(summary)
+}
+
+/// `report.md`: the run, the drag, TABLE 1 and the figures.
+pub fn markdown(s: &Summary) -> String {
+    let mut m = String::new();
+    let _ = writeln!(m, "# DFAC run report: {}\n", s.scenario);
+    let _ = writeln!(
+        m,
+        "Mode `{}`, seed {}, solar activity `{}`; {:.0} s simulated in {:.2} s wall (x{:.0} real time).\n",
+        s.mode, s.seed, s.solar, s.sim_time_s, s.wall_time_s, s.real_time_factor
+    );
+    let _ = writeln!(m, "Command hash `{}`\n", s.command_hash);
+    let _ = writeln!(
+        m,
+        "Along-track drag: mean {:.2} mN, range {:.2}..{:.2} mN (max/min {:.2}); open-loop ITA {:.3} mN.\n",
+        s.drag.mean_mn,
+        s.drag.min_mn,
+        s.drag.max_mn,
+        s.drag.max_over_min,
+        s.ita_open_loop_thrust_n * 1e3
+    );
+    let w = &s.welch;
+    let _ = writeln!(
+        m,
+        "Spectra: Welch {}, nperseg {} ({:.0} s), overlap {}, {} segments, df {:.3e} Hz, after a {} s transient.\n",
+        w.method,
+        w.nperseg,
+        w.nperseg as f64 / w.fs_hz,
+        w.noverlap,
+        w.segments,
+        w.df_hz,
+        w.transient_s
+    );
+    if s.mode == "open_loop" {
+        let _ = writeln!(m, "Open loop: TABLE 1 is shown for information; no loop is closed, so it is not expected to pass.\n");
+    }
+    let _ = writeln!(
+        m,
+        "## TABLE 1 (root PSD max per band; F0 RMS in brackets)\n"
+    );
+    let _ = writeln!(
+        m,
+        "| variable | axis | band | measured | bound | margin dB | at Hz | pass |"
+    );
+    let _ = writeln!(m, "|---|---|---|---|---|---|---|---|");
+    for c in &s.table1 {
+        let rms = c
+            .rms
+            .map(|(r, b, p)| {
+                format!(
+                    " ({:.3e} / {:.3e} {})",
+                    r * 1e6,
+                    b * 1e6,
+                    if p { "ok" } else { "FAIL" }
+                )
+            })
+            .unwrap_or_default();
+        let _ = writeln!(
+            m,
+            "| {} [{}] | {} | {:?} | {:.4e}{} | {:.4e} | {:+.1} | {:.2e} | {} |",
+            c.variable.name(),
+            c.variable.unit(),
+            AXES[c.axis],
+            c.band,
+            c.measured * 1e6,
+            rms,
+            c.bound * 1e6,
+            c.margin_db,
+            c.at_hz,
+            if c.pass { "yes" } else { "NO" }
+        );
+    }
+    let _ = writeln!(m, "\n## Figures\n");
+    for f in s.files.iter().filter(|f| f.ends_with(".svg")) {
+        let _ = writeln!(m, "![{f}]({f})");
+    }
+    m
+}

@@ -1,0 +1,326 @@
+//! Scenarios: the embedded default (`scenarios/default.toml`), a user's file merged over it, and
+//! a few command-line overrides.
+//!
+//! The default file is the single source of every parameter value and its provenance; a user
+//! file states only what differs. Merging happens on the TOML tree, then the whole tree is
+//! deserialised with unknown keys refused, so a misspelt key in a user file is an error that
+//! names it rather than a silently ignored line.
+
+use serde::{Deserialize, Serialize};
+
+use dfac_sim::config::SolarPreset;
+use dfac_sim::{PlantConfig, SimError};
+
+/// The embedded default scenario.
+pub const DEFAULT_TOML: &str = include_str!("../scenarios/default.toml");
+
+/// A whole scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// What to run.
+    pub run: RunConfig,
+    /// How to judge it.
+    pub report: ReportConfig,
+    /// The fine model's parameters.
+    pub plant: PlantConfig,
+}
+
+/// Run length and seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Name used in the results folder.
+    pub name: String,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Seed of every random stream.
+    pub seed: u64,
+}
+
+/// Spectral analysis of the results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportConfig {
+    /// Initial transient excluded from spectra and statistics, s.
+    pub transient_s: f64,
+    /// Welch segment length, samples (the largest power of two that fits is used for shorter
+    /// runs, and recorded).
+    pub welch_nperseg: usize,
+    /// Welch overlap as a fraction of the segment (0..0.9).
+    pub welch_overlap: f64,
+}
+
+/// A scenario that cannot be used, with the key, value and what is allowed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// Not valid TOML.
+    #[error("{source_name}: not valid TOML: {message}")]
+    Syntax {
+        /// File name (or "default").
+        source_name: String,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// Valid TOML with an unknown key or a value of the wrong type.
+    #[error("{source_name}: {key}: {message}")]
+    Schema {
+        /// File name.
+        source_name: String,
+        /// Dotted path of the offending key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value outside its range.
+    #[error("{key} = {value}: {expected}")]
+    Range {
+        /// Dotted key.
+        key: String,
+        /// The value.
+        value: String,
+        /// What is allowed.
+        expected: String,
+    },
+    /// A plant parameter outside its range.
+    #[error(transparent)]
+    Plant(#[from] SimError),
+}
+
+/// Command-line overrides applied after the file.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    /// `--duration`, s.
+    pub duration_s: Option<f64>,
+    /// `--seed`.
+    pub seed: Option<u64>,
+    /// `--solar`.
+    pub solar: Option<SolarPreset>,
+}
+
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+fn parse_table(text: &str, source_name: &str) -> Result<toml::Table, ScenarioError> {
+    text.parse::<toml::Table>()
+        .map_err(|e| ScenarioError::Syntax {
+            source_name: source_name.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })
+}
+
+impl Scenario {
+    /// The embedded default.
+    pub fn default_scenario() -> Self {
+        Self::load(None, &Overrides::default()).expect("the embedded default scenario is valid")
+    }
+
+    /// Load `user = Some((text, name))` merged over the default, apply overrides, validate.
+    pub fn load(user: Option<(&str, &str)>, overrides: &Overrides) -> Result<Self, ScenarioError> {
+        let mut tree = parse_table(DEFAULT_TOML, "default scenario")?;
+        let source_name = match user {
+            Some((text, name)) => {
+                merge(&mut tree, parse_table(text, name)?);
+                name
+            }
+            None => "default scenario",
+        };
+        let mut s: Scenario =
+            serde_path_to_error::deserialize(toml::Value::Table(tree)).map_err(|e| {
+                ScenarioError::Schema {
+                    source_name: source_name.to_string(),
+                    key: e.path().to_string(),
+                    message: e.inner().to_string(),
+                }
+            })?;
+        if let Some(d) = overrides.duration_s {
+            s.run.duration_s = d;
+        }
+        if let Some(seed) = overrides.seed {
+            s.run.seed = seed;
+        }
+        if let Some(solar) = overrides.solar {
+            s.plant.atmosphere.solar = solar;
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Check ranges; the error names the key.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let range = |key: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(ScenarioError::Range {
+                    key: key.to_string(),
+                    value: v.to_string(),
+                    expected: format!("must be in [{lo}, {hi}]"),
+                })
+            }
+        };
+        // At least one frame, at most 30 days.
+        range(
+            "run.duration_s",
+            self.run.duration_s,
+            dfac_ipc::FRAME_PERIOD_S,
+            30.0 * 86_400.0,
+        )?;
+        range(
+            "report.transient_s",
+            self.report.transient_s,
+            0.0,
+            self.run.duration_s.max(0.0),
+        )?;
+        range("report.welch_overlap", self.report.welch_overlap, 0.0, 0.9)?;
+        let n = self.report.welch_nperseg;
+        if !(16..=1 << 24).contains(&n) {
+            return Err(ScenarioError::Range {
+                key: "report.welch_nperseg".into(),
+                value: n.to_string(),
+                expected: "must be in [16, 16777216]".into(),
+            });
+        }
+        if self.run.name.is_empty()
+            || !self
+                .run
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        {
+            return Err(ScenarioError::Range {
+                key: "run.name".into(),
+                value: format!("{:?}", self.run.name),
+                expected: "must be non-empty ASCII letters, digits, '-', '_' or '.'".into(),
+            });
+        }
+        self.plant.validate()?;
+        Ok(())
+    }
+
+    /// Number of frames the run simulates.
+    pub fn frames(&self) -> u64 {
+        (self.run.duration_s / dfac_ipc::FRAME_PERIOD_S).round() as u64
+    }
+
+    /// The resolved scenario as TOML (what a run records in its results folder).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a validated scenario serialises")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(user: &str) -> String {
+        Scenario::load(Some((user, "user.toml")), &Overrides::default())
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn default_loads_and_round_trips() {
+        let s = Scenario::default_scenario();
+        assert_eq!(s.frames(), 216_000);
+        let again =
+            Scenario::load(Some((&s.to_toml(), "resolved")), &Overrides::default()).unwrap();
+        assert_eq!(s, again);
+    }
+
+    #[test]
+    fn user_file_overrides_only_what_it_states() {
+        let s = Scenario::load(
+            Some(("[plant.spacecraft]\nmass_kg = 900.0\n", "user.toml")),
+            &Overrides {
+                seed: Some(5),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let d = Scenario::default_scenario();
+        assert_eq!(s.plant.spacecraft.mass_kg, 900.0);
+        assert_eq!(
+            s.plant.spacecraft.inertia_kgm2,
+            d.plant.spacecraft.inertia_kgm2
+        );
+        assert_eq!(s.run.seed, 5);
+    }
+
+    // Each malformed scenario's message names the key (and for ranges the value and range).
+    #[test]
+    fn unknown_key_is_named() {
+        let e = err("[plant.spacecraft]\ncolour = \"blue\"\n");
+        assert!(
+            e.contains("plant.spacecraft") && e.contains("colour"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = err("[plant.spacecraft]\nmass_kg = \"heavy\"\n");
+        assert!(
+            e.contains("plant.spacecraft.mass_kg") && e.contains("string"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn negative_mass_is_named_with_range() {
+        let e = err("[plant.spacecraft]\nmass_kg = -5.0\n");
+        assert!(
+            e.contains("plant.spacecraft.mass_kg") && e.contains("-5") && e.contains("> 0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn altitude_below_150_km_is_named_with_range() {
+        let e = err("[plant.orbit]\naltitude_km = 120.0\n");
+        assert!(
+            e.contains("plant.orbit.altitude_km") && e.contains("120") && e.contains("[150, 1000]"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn unknown_solar_preset_is_named() {
+        let e = err("[plant.atmosphere]\nsolar = \"extreme\"\n");
+        assert!(
+            e.contains("plant.atmosphere.solar") && e.contains("extreme") && e.contains("worst"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn more_malformed_scenarios() {
+        let e = err("[run]\nduration_s = 0.0\n");
+        assert!(e.contains("run.duration_s"), "{e}");
+        let e = err("[plant.gps]\nlatency_s = 0.25\n");
+        assert!(
+            e.contains("plant.gps.latency_s") && e.contains("multiple"),
+            "{e}"
+        );
+        let e = err("[plant.gravity]\ndegree = 90\n");
+        assert!(
+            e.contains("plant.gravity.degree") && e.contains("90"),
+            "{e}"
+        );
+        let e = err("[plant.orbit\naltitude_km = 1\n");
+        assert!(e.contains("user.toml") && e.contains("TOML"), "{e}");
+        let e = err("[plant]\nepoch = \"yesterday\"\n");
+        assert!(e.contains("plant.epoch") && e.contains("yesterday"), "{e}");
+        let e = err("[plant.spacecraft]\nareas_m2 = [1.0, 2.0]\n");
+        assert!(e.contains("plant.spacecraft.areas_m2"), "{e}");
+    }
+}

@@ -1,0 +1,159 @@
+//! Telemetry of a run: a CSV file for people and tools, the columns the report needs kept in
+//! memory, and SHA-256 hashes of the frame streams for regression (determinism).
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use sha2::{Digest, Sha256};
+
+use dfac_ipc::{AsBytes, CommandFrame, SensorFrame, TruthFrame};
+
+/// CSV header; units in the names. Vectors are x, y, z; LORF for a and drag, body otherwise.
+pub const CSV_HEADER: &str = "frame,time_s,\
+a_x_m_s2,a_y_m_s2,a_z_m_s2,\
+omega_dot_x_rad_s2,omega_dot_y_rad_s2,omega_dot_z_rad_s2,\
+delta_omega_x_rad_s,delta_omega_y_rad_s,delta_omega_z_rad_s,\
+q_x_rad,q_y_rad,q_z_rad,\
+drag_x_n,drag_y_n,drag_z_n,density_kg_m3,altitude_m,\
+ita_cmd_n,ita_actual_n,mta_actual_sum_n,\
+grad_lin_x_m_s2,grad_lin_y_m_s2,grad_lin_z_m_s2,\
+grad_ang_x_rad_s2,grad_ang_y_rad_s2,grad_ang_z_rad_s2,\
+sensor_valid,stu_unit,mode,health";
+
+/// Columns kept for the report, one value per frame after frame 0.
+#[derive(Clone, Debug, Default)]
+pub struct Columns {
+    /// Along-track drag magnitude, N (positive against the motion).
+    pub drag_along: Vec<f64>,
+    /// TABLE 1 variables per axis: a (LORF), omega_dot, Delta omega, q.
+    pub a: [Vec<f64>; 3],
+    /// Angular acceleration, body.
+    pub omega_dot: [Vec<f64>; 3],
+    /// Rate w.r.t. LORF, body.
+    pub delta_omega: [Vec<f64>; 3],
+    /// Attitude w.r.t. LORF (Euler angles of eq. 3).
+    pub q: [Vec<f64>; 3],
+    /// Gradiometer linear error y_l - a_body (eq. 9: v_l + b_l).
+    pub grad_err_lin: [Vec<f64>; 3],
+    /// Gradiometer angular error y_a - omega_dot.
+    pub grad_err_ang: [Vec<f64>; 3],
+}
+
+impl Columns {
+    /// Room for `n` frames.
+    pub fn with_capacity(n: usize) -> Self {
+        let v = || Vec::with_capacity(n);
+        let v3 = || [v(), v(), v()];
+        Self {
+            drag_along: v(),
+            a: v3(),
+            omega_dot: v3(),
+            delta_omega: v3(),
+            q: v3(),
+            grad_err_lin: v3(),
+            grad_err_ang: v3(),
+        }
+    }
+
+    /// Append frame i's values.
+    pub fn push(&mut self, s: &SensorFrame, t: &TruthFrame) {
+        self.drag_along.push(-t.drag_lorf[0]);
+        for k in 0..3 {
+            self.a[k].push(t.accel_lorf[k]);
+            self.omega_dot[k].push(t.omega_dot[k]);
+            self.delta_omega[k].push(t.delta_omega[k]);
+            self.q[k].push(t.euler[k]);
+            self.grad_err_lin[k].push(s.grad_linear[k] - t.accel_body[k]);
+            self.grad_err_ang[k].push(s.grad_angular[k] - t.omega_dot[k]);
+        }
+    }
+}
+
+/// Streaming hashes of the command stream and of the sensor + truth streams.
+#[derive(Clone, Debug, Default)]
+pub struct Hashes {
+    commands: Sha256,
+    telemetry: Sha256,
+}
+
+impl Hashes {
+    /// Add one command frame.
+    pub fn command(&mut self, c: &CommandFrame) {
+        self.commands.update(c.as_bytes());
+    }
+
+    /// Add one sensor and truth frame pair.
+    pub fn telemetry(&mut self, s: &SensorFrame, t: &TruthFrame) {
+        self.telemetry.update(s.as_bytes());
+        self.telemetry.update(t.as_bytes());
+    }
+
+    /// (command hash, telemetry hash) as hex.
+    pub fn finish(self) -> (String, String) {
+        let hex = |d: Sha256| {
+            d.finalize()
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect::<String>()
+        };
+        (hex(self.commands), hex(self.telemetry))
+    }
+}
+
+/// CSV writer, one row every `every` frames.
+pub struct CsvWriter {
+    out: BufWriter<File>,
+    every: u64,
+}
+
+impl CsvWriter {
+    /// Create `path` and write the header.
+    pub fn create(path: &Path, every: u64) -> std::io::Result<Self> {
+        let mut out = BufWriter::with_capacity(1 << 20, File::create(path)?);
+        writeln!(out, "{CSV_HEADER}")?;
+        Ok(Self {
+            out,
+            every: every.max(1),
+        })
+    }
+
+    /// Write frame i if it is on the decimation grid.
+    pub fn row(
+        &mut self,
+        s: &SensorFrame,
+        c: &CommandFrame,
+        t: &TruthFrame,
+    ) -> std::io::Result<()> {
+        if t.frame % self.every != 0 {
+            return Ok(());
+        }
+        let o = &mut self.out;
+        write!(o, "{},{:.1}", t.frame, t.time)?;
+        for v in t
+            .accel_lorf
+            .iter()
+            .chain(&t.omega_dot)
+            .chain(&t.delta_omega)
+            .chain(&t.euler)
+            .chain(&t.drag_lorf)
+        {
+            write!(o, ",{v:.9e}")?;
+        }
+        let mta: f64 = t.mta_actual.iter().sum();
+        write!(
+            o,
+            ",{:.6e},{:.3},{:.9e},{:.9e},{:.9e}",
+            t.density, t.altitude, c.ita_thrust, t.ita_actual, mta
+        )?;
+        for v in s.grad_linear.iter().chain(&s.grad_angular) {
+            write!(o, ",{v:.9e}")?;
+        }
+        writeln!(o, ",{},{},{},{}", s.valid, s.stu_unit, c.mode, c.health)
+    }
+
+    /// Flush to disk.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
