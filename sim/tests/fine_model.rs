@@ -465,3 +465,44 @@ mod drag {
         }
     }
 }
+
+mod integrator {
+    use super::common::default_config;
+    use dfac_ipc::CommandFrame;
+    use dfac_sim::Plant;
+
+    #[test]
+    fn one_rk4_step_per_frame_is_converged() {
+        let mut fine = default_config();
+        fine.integrator.substeps = 8;
+        let mut a = Plant::new(&default_config(), 2).unwrap();
+        let mut b = Plant::new(&fine, 2).unwrap();
+        a.initial();
+        b.initial();
+        let (mut da, mut dw) = (0.0f64, 0.0f64);
+        for i in 0..18_000u64 {
+            // MTAs firing too, so the attitude is driven.
+            let c = CommandFrame {
+                frame: i,
+                time: i as f64 * 0.1,
+                ita_thrust: 12e-3,
+                mta_thrust: [0.2e-3, 0.0, 0.1e-3, 0.0, 0.0, 0.3e-3, 0.0, 0.1e-3],
+                mode: 0,
+                health: 0,
+            };
+            let (_, ta) = a.step(&c);
+            let (_, tb) = b.step(&c);
+            for k in 0..3 {
+                da = da.max((ta.accel_lorf[k] - tb.accel_lorf[k]).abs());
+                dw = dw.max((ta.omega_dot[k] - tb.omega_dot[k]).abs());
+            }
+        }
+        let dr = (a.state().r - b.state().r).norm();
+        // 30 min: RK4's error at h = 0.1 s against h = 0.0125 s. Position to well below the
+        // GPS noise (2 m); frame-mean accelerations to 100 times below TABLE 1's tightest
+        // band RMS (~8e-9), so one step per frame is enough for every requirement.
+        assert!(dr < 1e-3, "position difference {dr} m");
+        assert!(da < 8e-11, "accel difference {da:e}");
+        assert!(dw < 8e-11, "angular accel difference {dw:e}");
+    }
+}
