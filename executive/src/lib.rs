@@ -1,11 +1,59 @@
-//! Rate-monotonic cyclic executive (the executive issue). Knows nothing of GOCE.
+//! Rate-monotonic cyclic executive with timing evidence. Knows nothing of GOCE.
 //!
-//! Placeholder crate in the workspace layout of ARCHITECTURE.md: the task table, clocks and
-//! timing evidence are built by the executive issue. Until then it only defines the frame
-//! period type shared by the runners.
+//! A [`TaskTable`] fixed and validated at start-up (harmonic periods, offsets, capacity `N`)
+//! is run by an [`Executive`] frame after frame, on a [`Clock`]: [`Lockstep`] when the plant's
+//! frame releases it (simulated time, deterministic), [`Monotonic`] on the wall clock with
+//! absolute `clock_nanosleep` releases. Each frame records, without allocating, the release
+//! latency, the response time and each task's execution time (wall and thread CPU) into
+//! pre-allocated HdrHistograms and counts overruns, skipped and late frames and budget
+//! violations; the overrun policy ([`OverrunPolicy`]) is configuration. Log events leave the
+//! real-time thread through a bounded lock-free queue ([`telemetry`]). [`rt`] asks the OS for
+//! SCHED_FIFO, mlockall and CPU affinity and reports what it refused. After a run,
+//! [`Executive::report`] gives a serializable [`TimingReport`] with the schedulability
+//! analysis ([`analysis::rta`]) and a pWCET estimate ([`analysis::pwcet`]).
+//!
+//! ```
+//! use dfac_executive::{Config, Executive, Lockstep, TaskSpec, TaskTable};
+//!
+//! // A control law is a plain `step`; the bus carries its input and output between frames.
+//! struct Gain(f64);
+//! impl Gain {
+//!     fn step(&mut self, x: f64) -> f64 { self.0 * x }
+//! }
+//! struct Bus { sensor: f64, command: f64 }
+//!
+//! let mut law = Gain(2.0);
+//! let mut adapter = |_frame: u64, bus: &mut Bus| bus.command = law.step(bus.sensor);
+//! let table = TaskTable::<Bus, 4>::builder()
+//!     .task(TaskSpec::new("law", 1), &mut adapter)
+//!     .build()
+//!     .unwrap();
+//! let mut exec = Executive::new(table, Lockstep::new(), Config::default());
+//! let mut bus = Bus { sensor: 0.0, command: 0.0 };
+//! for i in 0..3 {
+//!     bus.sensor = i as f64;        // the plant's frame i releases the executive
+//!     exec.run_frame(&mut bus);
+//!     assert_eq!(bus.command, 2.0 * i as f64);
+//! }
+//! ```
 #![deny(missing_docs)]
 
+pub mod analysis;
+pub mod clock;
+pub mod evidence;
+mod exec;
+pub mod report;
+pub mod rt;
+pub mod task;
+pub mod telemetry;
+
 use core::time::Duration;
+
+pub use clock::{Clock, ClockKind, Lockstep, Monotonic};
+pub use evidence::Counters;
+pub use exec::{Config, CpuTime, Executive, FrameOutcome, OverrunPolicy};
+pub use report::TimingReport;
+pub use task::{TableError, Task, TaskSpec, TaskTable};
 
 /// The executive's base frame period (100 ms by default, as the paper's T).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

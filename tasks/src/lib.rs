@@ -4,9 +4,22 @@
 //! same commands on the host and on a target. This crate knows nothing of the plant (`sim`),
 //! of iceoryx2, of std or of the clock: it meets the plant only through `dfac-ipc` frames.
 //!
-//! The control laws themselves are the subject of the DFAC issue; this crate currently holds
-//! the open-loop command law used by `dfac run --open-loop`.
+//! - [`gains`]: gains from eigenvalue sets, with closed-loop eigenvalue checks (section V.C);
+//! - [`ml1`]: static noise estimators of the gradiometer axes (eq. 27-30);
+//! - [`ml2`]: first-order dynamic attitude measurement law (eq. 31-33);
+//! - [`ml3`]: orbit estimator and LORF reference generator (eq. 2, 4, 17, 22);
+//! - [`allocation`]: least-thrust MTA allocation with explicit saturation (eq. 25);
+//! - [`dfac`]: the whole frame, with input hygiene and the command laws (eq. 24-26);
+//! - [`open_loop`]: the plant-characterisation law.
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
+pub mod allocation;
+pub mod dfac;
+pub mod gains;
+pub mod ml1;
+pub mod ml2;
+pub mod ml3;
 pub mod open_loop;
+
+pub use dfac::{Dfac, DfacConfig, DfacError, Nominal};

@@ -1,0 +1,174 @@
+//! Clocks that release frames, behind one trait.
+//!
+//! The executive asks its clock for one thing: "wait until release time `t` and tell me when
+//! you woke". Times are nanoseconds since the clock's start, and release `k` is always computed
+//! as `k * T` from the start, so no error accumulates (no drift).
+//!
+//! * [`Lockstep`]: the caller releases each frame (the plant's frame releases the executive);
+//!   time is simulated, a frame starts exactly at its release and never overruns, so a run is
+//!   exactly periodic and deterministic.
+//! * [`Monotonic`]: `CLOCK_MONOTONIC`, sleeping with `clock_nanosleep(TIMER_ABSTIME)` on the
+//!   absolute release time `t0 + k T`, never a relative sleep.
+//!
+//! Execution times are always measured on the host ([`mono_ns`], [`thread_cpu_ns`]), whatever
+//! clock releases the frames: in lockstep they are the real cost of the real code.
+
+/// Which kind of clock released the frames (for reports).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockKind {
+    /// Released by the caller, simulated time.
+    Lockstep,
+    /// `CLOCK_MONOTONIC` with absolute sleeps.
+    Monotonic,
+}
+
+/// A source of frame releases.
+pub trait Clock {
+    /// Sets time zero; called once when the executive starts.
+    fn start(&mut self);
+    /// Waits until `release_ns` (since start) and returns the time it actually woke, `>=
+    /// release_ns` for a real clock.
+    fn wait_until(&mut self, release_ns: u64) -> u64;
+    /// The current time since start on this clock's time base.
+    fn now(&mut self) -> u64;
+    /// The kind, for reports.
+    fn kind(&self) -> ClockKind;
+}
+
+/// Simulated time released by the caller: each frame starts exactly at its release.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Lockstep {
+    now: u64,
+}
+
+impl Lockstep {
+    /// A lockstep clock at time zero.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+impl Clock for Lockstep {
+    fn start(&mut self) {
+        self.now = 0;
+    }
+    fn wait_until(&mut self, release_ns: u64) -> u64 {
+        self.now = self.now.max(release_ns);
+        self.now
+    }
+    fn now(&mut self) -> u64 {
+        self.now
+    }
+    fn kind(&self) -> ClockKind {
+        ClockKind::Lockstep
+    }
+}
+
+/// `CLOCK_MONOTONIC` with absolute sleeps on `t0 + release`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Monotonic {
+    t0: u64,
+}
+
+impl Monotonic {
+    /// A monotonic clock; time zero is set when the executive starts.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+impl Clock for Monotonic {
+    fn start(&mut self) {
+        self.t0 = mono_ns();
+    }
+    fn wait_until(&mut self, release_ns: u64) -> u64 {
+        let target = self.t0 + release_ns;
+        let ts = libc::timespec {
+            tv_sec: (target / 1_000_000_000) as libc::time_t,
+            tv_nsec: (target % 1_000_000_000) as libc::c_long,
+        };
+        loop {
+            // SAFETY: `ts` is a valid timespec that outlives the call; the remaining-time
+            // pointer may be null for TIMER_ABSTIME sleeps.
+            let rc = unsafe {
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    core::ptr::null_mut(),
+                )
+            };
+            // An absolute sleep interrupted by a signal is simply repeated (same target).
+            if rc != libc::EINTR {
+                break;
+            }
+        }
+        self.now()
+    }
+    fn now(&mut self) -> u64 {
+        mono_ns().saturating_sub(self.t0)
+    }
+    fn kind(&self) -> ClockKind {
+        ClockKind::Monotonic
+    }
+}
+
+fn read(clock: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the clock ids used are supported on Linux,
+    // and on failure `ts` stays zero (never uninitialised).
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// `CLOCK_MONOTONIC` now, in nanoseconds (a vDSO read, tens of ns).
+pub fn mono_ns() -> u64 {
+    read(libc::CLOCK_MONOTONIC)
+}
+
+/// This thread's CPU time, `CLOCK_THREAD_CPUTIME_ID`, in nanoseconds (a system call).
+pub fn thread_cpu_ns() -> u64 {
+    read(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn monotonic_sleeps_to_absolute_release_times() {
+        let mut c = Monotonic::new();
+        c.start();
+        for k in 1..=5u64 {
+            let release = k * 1_000_000;
+            let woke = c.wait_until(release);
+            assert!(woke >= release, "woke at {woke} before release {release}");
+        }
+        // A release in the past returns at once.
+        let t = c.now();
+        assert!(c.wait_until(0) >= t);
+    }
+
+    #[test]
+    fn lockstep_starts_exactly_at_release() {
+        let mut c = Lockstep::new();
+        c.start();
+        assert_eq!(c.wait_until(100), 100);
+        assert_eq!(c.now(), 100);
+        assert_eq!(c.wait_until(300), 300);
+    }
+
+    #[test]
+    fn thread_cpu_time_advances_with_work() {
+        let a = thread_cpu_ns();
+        let mut x = 0u64;
+        while thread_cpu_ns() - a < 1_000_000 {
+            x = x.wrapping_add(1);
+        }
+        assert!(x > 0);
+    }
+}

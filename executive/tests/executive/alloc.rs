@@ -1,0 +1,111 @@
+//! Zero allocations per frame after start-up, proven with a counting global allocator.
+
+use crate::burn;
+use dfac_executive::telemetry;
+use dfac_executive::{
+    Config, Executive, FramePeriod, Lockstep, Monotonic, OverrunPolicy, TaskSpec, TaskTable,
+};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+struct Counting;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+// SAFETY: defers to the system allocator; only counts on the side.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by this thread while `f` runs.
+fn allocations_during(f: impl FnOnce()) -> u64 {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn counting_allocator_sees_an_allocation() {
+    assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 10]))) >= 1);
+}
+
+#[test]
+fn lockstep_frames_do_not_allocate() {
+    let mut t = [|_: u64, _: &mut u64| {}; 5];
+    let mut over = |_: u64, x: &mut u64| *x += 1;
+    let [t0, t1, t2, t3, t4] = &mut t;
+    let table = TaskTable::<u64, 6>::builder()
+        .task(TaskSpec::new("t0", 1), t0)
+        .task(TaskSpec::new("t1", 1), t1)
+        .task(TaskSpec::new("t2", 2), t2)
+        .task(TaskSpec::new("t3", 2).offset(1), t3)
+        .task(TaskSpec::new("t4", 10).offset(3), t4)
+        .task(TaskSpec::new("over", 1).budget(Duration::ZERO), &mut over)
+        .build()
+        .unwrap();
+    // A small queue that fills: the full path (drop and count) is exercised too.
+    let (tx, _rx) = telemetry::channel(8);
+    let config = Config {
+        telemetry_every: 1,
+        log_every: 3,
+        samples_per_task: 100,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, Lockstep::new(), config).with_telemetry(tx);
+    let mut bus = 0u64;
+    let n = allocations_during(|| exec.run_for(2_000, &mut bus));
+    assert_eq!(n, 0, "allocations in 2000 frames");
+    assert_eq!(bus, 2_000);
+    let c = exec.counters();
+    assert!(c.telemetry_dropped > 0 && c.budget_violations == 2_000 && c.log_suppressed > 0);
+}
+
+#[test]
+fn wall_clock_frames_with_overruns_do_not_allocate() {
+    let mut task = |frame: u64, _: &mut ()| {
+        if frame % 10 == 5 {
+            burn(1_500_000);
+        }
+    };
+    let table = TaskTable::<(), 1>::builder()
+        .task(TaskSpec::new("burner", 1), &mut task)
+        .build()
+        .unwrap();
+    let (tx, _rx) = telemetry::channel(4);
+    let config = Config {
+        period: FramePeriod::new(Duration::from_millis(1)).unwrap(),
+        overrun: OverrunPolicy::CatchUp { max: 1 },
+        telemetry_every: 1,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, Monotonic::new(), config).with_telemetry(tx);
+    let n = allocations_during(|| exec.run_for(50, &mut ()));
+    assert_eq!(n, 0, "allocations in 50 wall-clock frames");
+    assert!(exec.counters().overruns >= 1, "the overrun path ran");
+}
