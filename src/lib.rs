@@ -7,3 +7,4 @@ pub mod report;
 pub mod runner;
 pub mod scenario;
 pub mod telemetry;
+pub mod timing;

@@ -53,7 +53,8 @@ enum Command {
     Run {
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Open loop: ITA held at the orbit-mean drag, MTAs idle (plant characterisation).
+        /// Open loop: ITA held at the orbit-mean drag, MTAs idle (plant characterisation);
+        /// without it the DFAC closes the loop and the exit status says whether TABLE 1 is met.
         #[arg(long)]
         open_loop: bool,
         /// Results folder (default: runs/<name>-seed<seed>-<UTC time>).
@@ -66,6 +67,9 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run the flight software on the rate-monotonic executive with the wall clock and write
+    /// timing evidence (release latency, execution times, pWCET, schedulability).
+    Timing(dfac::timing::TimingArgs),
     /// Print or check scenarios.
     Scenario {
         /// Write the embedded default scenario to stdout.
@@ -130,6 +134,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
+        Command::Timing(args) => dfac::timing::run(&args).map_err(|e| Failure(3, e)),
         Command::Run {
             scenario,
             open_loop,
@@ -138,14 +143,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
             quiet,
         } => {
             let scn = load(&scenario)?;
-            if !open_loop {
-                return Err(Failure(
-                    2,
-                    anyhow::anyhow!(
-                        "the closed-loop DFAC is not built yet (see issue 3); run with --open-loop"
-                    ),
-                ));
-            }
             let out_dir = out.unwrap_or_else(|| runner::default_out_dir(&scn));
             let io = |e: anyhow::Error| Failure(3, e);
             std::fs::create_dir_all(&out_dir)
@@ -159,10 +156,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 telemetry_every,
                 progress: !quiet,
             };
-            let outcome = runner::open_loop(&scn, &opts).map_err(io)?;
-            let summary = dfac::report::write(&scn, &outcome, &out_dir, "open_loop").map_err(io)?;
+            let (outcome, mode) = if open_loop {
+                (runner::open_loop(&scn, &opts).map_err(io)?, "open_loop")
+            } else {
+                (runner::closed_loop(&scn, &opts).map_err(io)?, "closed_loop")
+            };
+            let summary = dfac::report::write(&scn, &outcome, &out_dir, mode).map_err(io)?;
             println!(
-                "dfac run --open-loop: {} ({} frames, {:.1} h simulated) in {:.2} s wall, x{:.0} real time",
+                "dfac run ({mode}): {} ({} frames, {:.1} h simulated) in {:.2} s wall, x{:.0} real time",
                 summary.scenario,
                 summary.frames,
                 summary.sim_time_s / 3600.0,
@@ -170,16 +171,24 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 summary.real_time_factor
             );
             println!(
-                "  drag {:.2} mN mean ({:.2}..{:.2}), ITA held at {:.3} mN; Welch nperseg {} x {} segments",
+                "  along-track drag {:.2} mN mean ({:.2}..{:.2}); Welch nperseg {} x {} segments",
                 summary.drag.mean_mn,
                 summary.drag.min_mn,
                 summary.drag.max_mn,
-                summary.ita_open_loop_thrust_n * 1e3,
                 summary.welch.nperseg,
                 summary.welch.segments
             );
             println!("  command hash {}", summary.command_hash);
+            if mode == "closed_loop" {
+                print!("{}", dfac::report::terminal_table(&summary));
+            }
             println!("  results in {}", out_dir.display());
+            if mode == "closed_loop" && !summary.table1_pass {
+                return Err(Failure(
+                    1,
+                    anyhow::anyhow!("TABLE 1 not met: {} failing cells (see report.md)", summary.table1_failures),
+                ));
+            }
             Ok(())
         }
     }

@@ -1,5 +1,6 @@
-//! Runners. `open_loop`: the fine model with the ITA held at the orbit-mean drag and the MTAs
-//! idle, in lockstep, frame by frame, collecting telemetry for the report.
+//! Runners: the fine model and a control law in one process, in lockstep, frame by frame,
+//! collecting telemetry for the report. The law is the DFAC (closed loop) or the open-loop law
+//! (ITA held at the orbit-mean drag, MTAs idle).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -7,8 +8,12 @@ use std::time::Instant;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use serde::Serialize;
+
+use dfac_ipc::{CommandFrame, SensorFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
+use dfac_tasks::Dfac;
 
 use crate::scenario::Scenario;
 use crate::telemetry::{Columns, CsvWriter, Hashes};
@@ -41,6 +46,54 @@ pub struct RunOutcome {
     pub telemetry_hash: String,
     /// Columns for the report.
     pub columns: Columns,
+    /// DFAC counters (closed loop).
+    pub counters: Option<DfacCounters>,
+}
+
+/// The DFAC's hygiene and saturation counters, for `summary.json`.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq, Eq)]
+#[allow(missing_docs)]
+pub struct DfacCounters {
+    pub grad_linear_rejected: u32,
+    pub grad_angular_rejected: u32,
+    pub gps_rejected: u32,
+    pub stu_rejected: u32,
+    pub stu_missing: u32,
+    pub ita_limited: u32,
+    pub mta_force_dropped: u32,
+    pub mta_torque_scaled: u32,
+}
+
+impl From<&dfac_tasks::dfac::Counters> for DfacCounters {
+    fn from(c: &dfac_tasks::dfac::Counters) -> Self {
+        Self {
+            grad_linear_rejected: c.grad_linear_rejected,
+            grad_angular_rejected: c.grad_angular_rejected,
+            gps_rejected: c.gps_rejected,
+            stu_rejected: c.stu_rejected,
+            stu_missing: c.stu_missing,
+            ita_limited: c.ita_limited,
+            mta_force_dropped: c.mta_force_dropped,
+            mta_torque_scaled: c.mta_torque_scaled,
+        }
+    }
+}
+
+/// The control law a run closes around the plant.
+pub enum Law {
+    /// Open loop.
+    Open(OpenLoop),
+    /// The DFAC (boxed: it carries the estimator histories).
+    Dfac(Box<Dfac>),
+}
+
+impl Law {
+    fn step(&mut self, s: &SensorFrame) -> CommandFrame {
+        match self {
+            Law::Open(l) => l.step(s),
+            Law::Dfac(d) => d.step(s),
+        }
+    }
 }
 
 fn progress_bar(frames: u64, enabled: bool) -> ProgressBar {
@@ -58,9 +111,23 @@ fn progress_bar(frames: u64, enabled: bool) -> ProgressBar {
 
 /// Run the scenario open loop, writing telemetry into `opts.out_dir`.
 pub fn open_loop(scn: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
+    run(scn, opts, false)
+}
+
+/// Run the scenario closed loop with the DFAC.
+pub fn closed_loop(scn: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
+    run(scn, opts, true)
+}
+
+fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOutcome> {
     let mut plant = Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
     let ita_thrust_n = plant.orbit_mean_drag();
-    let mut law = OpenLoop::new(ita_thrust_n);
+    let mut law = if closed {
+        let cfg = scn.dfac_config().context("configuring the DFAC")?;
+        Law::Dfac(Box::new(Dfac::new(&cfg).context("building the DFAC")?))
+    } else {
+        Law::Open(OpenLoop::new(ita_thrust_n))
+    };
     let n = scn.frames();
     let mut columns = Columns::with_capacity(n as usize);
     let mut hashes = Hashes::default();
@@ -97,7 +164,12 @@ pub fn open_loop(scn: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome
         w.finish().context("flushing telemetry.csv")?;
     }
     let (command_hash, telemetry_hash) = hashes.finish();
+    let counters = match &law {
+        Law::Dfac(d) => Some(DfacCounters::from(d.counters())),
+        Law::Open(_) => None,
+    };
     Ok(RunOutcome {
+        counters,
         frames: n,
         sim_time_s: n as f64 * dfac_ipc::FRAME_PERIOD_S,
         wall_time_s,

@@ -24,6 +24,25 @@ pub struct Scenario {
     pub report: ReportConfig,
     /// The fine model's parameters.
     pub plant: PlantConfig,
+    /// The flight software's tuning.
+    pub dfac: DfacScenario,
+}
+
+/// Eigenvalue sets of the DFAC loops (z-domain, real, inside the unit disk); every gain is
+/// computed from them at start-up and the closed loops are checked (paper section V.C).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DfacScenario {
+    /// ML1 linear axes (3).
+    pub ml1_linear_eigenvalues: [f64; 3],
+    /// ML1 angular axes (3).
+    pub ml1_angular_eigenvalues: [f64; 3],
+    /// ML2 attitude observer (5).
+    pub ml2_eigenvalues: [f64; 5],
+    /// ML3 orbit observer at the GPS period (4).
+    pub ml3_eigenvalues: [f64; 4],
+    /// Attitude control law (2).
+    pub attitude_eigenvalues: [f64; 2],
 }
 
 /// Run length and seed.
@@ -86,6 +105,9 @@ pub enum ScenarioError {
     /// A plant parameter outside its range.
     #[error(transparent)]
     Plant(#[from] SimError),
+    /// The DFAC refuses the tuning (the message names the key and the value).
+    #[error("{0}")]
+    Dfac(String),
 }
 
 /// Command-line overrides applied after the file.
@@ -204,7 +226,38 @@ impl Scenario {
             });
         }
         self.plant.validate()?;
+        self.dfac_config()?;
         Ok(())
+    }
+
+    /// The flight software's configuration: the eigenvalue sets of `[dfac]` and the nominal
+    /// spacecraft of `[plant]` (mass, principal inertias, MTA design geometry, ITA limits,
+    /// GPS period). Misalignments, products of inertia, offsets and noise stay unknown to it.
+    pub fn dfac_config(&self) -> Result<dfac_tasks::DfacConfig, ScenarioError> {
+        let p = &self.plant;
+        let d = &self.dfac;
+        let c = dfac_tasks::DfacConfig {
+            eigenvalues: dfac_tasks::gains::EigenvalueSets {
+                ml1_linear: d.ml1_linear_eigenvalues,
+                ml1_angular: d.ml1_angular_eigenvalues,
+                ml2: d.ml2_eigenvalues,
+                ml3: d.ml3_eigenvalues,
+                attitude: d.attitude_eigenvalues,
+            },
+            nominal: dfac_tasks::Nominal {
+                t: dfac_ipc::FRAME_PERIOD_S,
+                gps_period: p.gps.period_s,
+                mass: p.spacecraft.mass_kg,
+                inertia: [p.spacecraft.inertia_kgm2[0], p.spacecraft.inertia_kgm2[1], p.spacecraft.inertia_kgm2[2]],
+                b_mta: dfac_sim::actuators::MtaGeometry::new(&p.mta).wrench_matrix(),
+                mta_max: p.mta.max_thrust_mn * 1e-3,
+                ita_range: [p.ita.thrust_range_mn[0] * 1e-3, p.ita.thrust_range_mn[1] * 1e-3],
+                ita_slew: p.ita.slew_mn_s * 1e-3,
+                ita_resolution: p.ita.resolution_un * 1e-6,
+            },
+        };
+        dfac_tasks::Dfac::new(&c).map_err(|e| ScenarioError::Dfac(e.to_string()))?;
+        Ok(c)
     }
 
     /// Number of frames the run simulates.
@@ -300,6 +353,14 @@ mod tests {
             e.contains("plant.atmosphere.solar") && e.contains("extreme") && e.contains("worst"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn unstable_eigenvalue_set_is_refused_with_the_key() {
+        let e = err("[dfac]\nml2_eigenvalues = [0.999, 0.998, 1.001, 0.997, 0.996]\n");
+        assert!(e.contains("dfac.ml2_eigenvalues") && e.contains("1.001"), "{e}");
+        let e = err("[dfac]\nml1_linear_eigenvalues = [0.5, 0.5]\n");
+        assert!(e.contains("dfac.ml1_linear_eigenvalues"), "{e}");
     }
 
     #[test]

@@ -16,7 +16,7 @@ use std::path::Path;
 use anyhow::Context;
 use serde::Serialize;
 
-use crate::runner::RunOutcome;
+use crate::runner::{DfacCounters, RunOutcome};
 use crate::scenario::Scenario;
 use psd::{Psd, Welch, WelchConfig};
 use svg::{MaskShape, Plot, Series};
@@ -92,6 +92,12 @@ pub struct Summary {
     pub drag: DragStats,
     /// TABLE 1 cells (informative in open loop).
     pub table1: Vec<Cell>,
+    /// Every PSD and RMS cell passes (closed loop: the exit status follows it).
+    pub table1_pass: bool,
+    /// Cells failing (PSD or RMS).
+    pub table1_failures: usize,
+    /// DFAC hygiene and saturation counters (closed loop).
+    pub dfac_counters: Option<DfacCounters>,
     /// Files written.
     pub files: Vec<String>,
 }
@@ -297,7 +303,9 @@ pub fn write(
             Variable::Q => &c.q,
         };
         for (k, col) in cols.iter().enumerate() {
-            table.extend(table1::judge(var, k, &spectrum(col)?, FS));
+            let span = &col[skip..];
+            let mean = span.iter().sum::<f64>() / span.len() as f64;
+            table.extend(table1::judge(var, k, &spectrum(col)?, FS, mean));
         }
     }
 
@@ -309,6 +317,7 @@ pub fn write(
         hi = hi.max(v);
         sum += v;
     }
+    let failures = table.iter().filter(|c| !c.pass || c.rms.is_some_and(|r| !r.2)).count();
     figs.files.push("report.md".into());
     figs.files.push("summary.json".into());
     let summary = Summary {
@@ -341,7 +350,10 @@ pub fn write(
             max_mn: hi * 1e3,
             max_over_min: hi / lo,
         },
+        table1_pass: failures == 0,
+        table1_failures: failures,
         table1: table,
+        dfac_counters: run.counters,
         files: figs.files,
     };
     std::fs::write(
@@ -386,6 +398,17 @@ pub fn markdown(s: &Summary) -> String {
     );
     if s.mode == "open_loop" {
         let _ = writeln!(m, "Open loop: TABLE 1 is shown for information; no loop is closed, so it is not expected to pass.\n");
+    } else {
+        let _ = writeln!(
+            m,
+            "TABLE 1: **{}** ({} failing cells of {}).\n",
+            if s.table1_pass { "met" } else { "NOT met" },
+            s.table1_failures,
+            s.table1.len()
+        );
+    }
+    if let Some(c) = &s.dfac_counters {
+        let _ = writeln!(m, "DFAC counters: {}\n", serde_json::to_string(c).unwrap_or_default());
     }
     let _ = writeln!(
         m,
@@ -426,6 +449,46 @@ pub fn markdown(s: &Summary) -> String {
     let _ = writeln!(m, "\n## Figures\n");
     for f in s.files.iter().filter(|f| f.ends_with(".svg")) {
         let _ = writeln!(m, "![{f}]({f})");
+    }
+    m
+}
+
+/// One screen for the terminal: per variable and band the worst axis margin, and F0 RMS.
+pub fn terminal_table(s: &Summary) -> String {
+    let mut m = String::new();
+    let _ = writeln!(
+        m,
+        "  TABLE 1 {} ({} failing cells of {}); worst margin per variable and band [dB]:",
+        if s.table1_pass { "MET" } else { "NOT MET" },
+        s.table1_failures,
+        s.table1.len()
+    );
+    let _ = writeln!(m, "    {:<12} {:>14} {:>8} {:>8} {:>10}", "variable", "F0", "F1", "F2", "F0 RMS");
+    for var in Variable::ALL {
+        let mut row = format!("    {:<12}", var.name());
+        for (k, band) in [table1::Band::F0, table1::Band::F1, table1::Band::F2].into_iter().enumerate() {
+            let worst = s
+                .table1
+                .iter()
+                .filter(|c| c.variable == var && c.band == band)
+                .map(|c| c.margin_db)
+                .fold(f64::INFINITY, f64::min);
+            let w = if k == 0 { 14 } else { 8 };
+            if worst.is_finite() {
+                let _ = write!(row, " {:>w$.1}", worst);
+            } else {
+                let _ = write!(row, " {:>w$}", "NA");
+            }
+        }
+        let rms = s
+            .table1
+            .iter()
+            .filter(|c| c.variable == var)
+            .filter_map(|c| c.rms)
+            .map(|(r, b, _)| 20.0 * (b / r).log10())
+            .fold(f64::INFINITY, f64::min);
+        let _ = writeln!(row, " {:>10.1}", rms);
+        m.push_str(&row);
     }
     m
 }

@@ -3,7 +3,8 @@
 //! Bounds are on the root of the one-sided PSD per axis and band; F0 also bounds the RMS over
 //! the band. Bands: F0 = f <= 5 mHz, F1 (MBW, eq. 1) = 5..100 mHz, F2 = 100 mHz..5 Hz.
 //! A cell's measured value is the maximum root PSD over the Welch bins in the band (DC
-//! excluded), its margin `20 log10(bound / measured)` dB (positive = met).
+//! excluded), its margin `20 log10(bound / measured)` dB (positive = met). F0 also has an RMS
+//! cell that includes the mean (see [`judge`]).
 
 use serde::Serialize;
 
@@ -145,8 +146,11 @@ pub struct Cell {
     pub rms: Option<(f64, f64, bool)>,
 }
 
-/// Judge one variable-axis spectrum in every band that has a bound.
-pub fn judge(variable: Variable, axis: usize, psd: &Psd, fs: f64) -> Vec<Cell> {
+/// Judge one variable-axis spectrum in every band that has a bound. `mean` is the series'
+/// mean over the analysed span: F0 (f <= 5 mHz) contains DC, so its RMS is
+/// `sqrt(mean^2 + integral of the PSD over (0, 5 mHz])` (Welch removes the mean per segment,
+/// so the PSD alone would hide a constant offset such as the gradiometer bias left in a).
+pub fn judge(variable: Variable, axis: usize, psd: &Psd, fs: f64, mean: f64) -> Vec<Cell> {
     let mut cells = Vec::new();
     for band in [Band::F0, Band::F1, Band::F2] {
         let Some(bound) = variable.bound(band) else {
@@ -157,7 +161,7 @@ pub fn judge(variable: Variable, axis: usize, psd: &Psd, fs: f64) -> Vec<Cell> {
             continue;
         };
         let rms = (band == Band::F0).then(|| {
-            let r = psd.band_rms(lo, hi);
+            let r = (mean * mean + psd.band_rms(lo, hi).powi(2)).sqrt();
             let b = variable.rms_bound_f0();
             (r, b, r <= b)
         });

@@ -330,8 +330,10 @@ impl Dfac {
             if let Some(ml2) = self.ml2.as_mut() {
                 let k = self.gains.attitude;
                 for c in 0..3 {
-                    let dq = ml2[c].measure(y_q.map(|y| y[c]));
-                    c_q[c] = -k.k1 * ml2[c].attitude() - k.k2 * ml2[c].rate() - dq;
+                    // eq. 26 with the drift state of d_q: its white part w0 carries the raw
+                    // star-tracker noise (a0 e), which would reach the MBW through C_q.
+                    ml2[c].measure(y_q.map(|y| y[c]));
+                    c_q[c] = -k.k1 * ml2[c].attitude() - k.k2 * ml2[c].rate() - ml2[c].drift();
                 }
             }
         } else {

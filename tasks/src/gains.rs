@@ -272,10 +272,24 @@ pub struct Gains {
     pub max_modulus: f64,
 }
 
-/// Largest eigenvalue modulus of a square fixed-size matrix.
+/// Eigenvalues of a closed-loop matrix M, computed as `1 + eig(M - I)`: the loops' eigenvalues
+/// cluster just inside 1, where QR on M itself loses ~1e-7 to the cancellation against the unit
+/// diagonal, while on `M - I` (the `s = z - 1` domain of the design) it keeps ~1e-15.
+macro_rules! closed_loop_eigenvalues {
+    ($m:expr) => {{
+        let mut d = $m;
+        for k in 0..d.nrows() {
+            d[(k, k)] -= 1.0;
+        }
+        d.complex_eigenvalues()
+            .map(|c| nalgebra::Complex::new(c.re + 1.0, c.im))
+    }};
+}
+
+/// Largest closed-loop eigenvalue modulus.
 macro_rules! spectral_radius {
     ($m:expr) => {
-        $m.complex_eigenvalues().iter().map(|c| libm::hypot(c.re, c.im)).fold(0.0, f64::max)
+        closed_loop_eigenvalues!($m).iter().map(|c| libm::hypot(c.re, c.im)).fold(0.0, f64::max)
     };
 }
 
@@ -359,15 +373,18 @@ mod tests {
     fn gains_reproduce_their_eigenvalue_sets() {
         let t = 0.1;
         let ml1 = [0.5, 0.55, 0.6];
-        check_set(Ml1Gains::from_eigenvalues(&ml1).closed_loop().complex_eigenvalues().as_slice(), &ml1);
+        check_set(closed_loop_eigenvalues!(Ml1Gains::from_eigenvalues(&ml1).closed_loop()).as_slice(), &ml1);
         let ml1b = [0.2, 0.7, -0.3];
-        check_set(Ml1Gains::from_eigenvalues(&ml1b).closed_loop().complex_eigenvalues().as_slice(), &ml1b);
+        check_set(closed_loop_eigenvalues!(Ml1Gains::from_eigenvalues(&ml1b).closed_loop()).as_slice(), &ml1b);
         let ml2 = [0.995, 0.99, 0.985, 0.98, 0.97];
-        check_set(Ml2Gains::from_eigenvalues(&ml2, t).closed_loop(t).complex_eigenvalues().as_slice(), &ml2);
+        check_set(closed_loop_eigenvalues!(Ml2Gains::from_eigenvalues(&ml2, t).closed_loop(t)).as_slice(), &ml2);
         let ml3 = [0.97, 0.975, 0.98, 0.985];
-        check_set(Ml3Gains::from_eigenvalues(&ml3, 1.0).closed_loop(1.0).complex_eigenvalues().as_slice(), &ml3);
+        check_set(closed_loop_eigenvalues!(Ml3Gains::from_eigenvalues(&ml3, 1.0).closed_loop(1.0)).as_slice(), &ml3);
+        // The default scenario's sets: clustered just inside 1.
+        let ml2d = [0.99975, 0.9997, 0.99965, 0.9996, 0.99955];
+        check_set(closed_loop_eigenvalues!(Ml2Gains::from_eigenvalues(&ml2d, t).closed_loop(t)).as_slice(), &ml2d);
         let att = [0.999, 0.998];
-        check_set(AttitudeGains::from_eigenvalues(&att, t).closed_loop(t).complex_eigenvalues().as_slice(), &att);
+        check_set(closed_loop_eigenvalues!(AttitudeGains::from_eigenvalues(&att, t).closed_loop(t)).as_slice(), &att);
     }
 
     #[test]

@@ -49,6 +49,11 @@ impl Ml2Axis {
         self.r
     }
 
+    /// Drift estimate x1 (the D^(2) state of d_q, without this frame's white estimate w0).
+    pub fn drift(&self) -> f64 {
+        self.x1
+    }
+
     /// Measurement law for frame i (`None` = no attitude measurement: prediction only).
     /// Returns the drift estimate d_q_hat(i).
     #[inline]
@@ -91,7 +96,8 @@ mod tests {
         let d = -1e-6;
         let mut dq = 0.0;
         for _ in 0..20_000 {
-            dq = ax.measure(Some(q));
+            ax.measure(Some(q));
+            dq = ax.drift();
             let c = -k.k1 * ax.attitude() - k.k2 * ax.rate() - dq;
             ax.update(c, 0.0);
             q += t * r;
