@@ -186,7 +186,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if mode == "closed_loop" && !summary.table1_pass {
                 return Err(Failure(
                     1,
-                    anyhow::anyhow!("TABLE 1 not met: {} failing cells (see report.md)", summary.table1_failures),
+                    anyhow::anyhow!(
+                        "TABLE 1 not met: {} failing cells (see report.md)",
+                        summary.table1_failures
+                    ),
                 ));
             }
             Ok(())

@@ -59,7 +59,8 @@ pub struct DfacCounters {
     pub gps_rejected: u32,
     pub stu_rejected: u32,
     pub stu_missing: u32,
-    pub ita_limited: u32,
+    pub ita_saturated: u32,
+    pub ita_slew_limited: u32,
     pub mta_force_dropped: u32,
     pub mta_torque_scaled: u32,
 }
@@ -72,7 +73,8 @@ impl From<&dfac_tasks::dfac::Counters> for DfacCounters {
             gps_rejected: c.gps_rejected,
             stu_rejected: c.stu_rejected,
             stu_missing: c.stu_missing,
-            ita_limited: c.ita_limited,
+            ita_saturated: c.ita_saturated,
+            ita_slew_limited: c.ita_slew_limited,
             mta_force_dropped: c.mta_force_dropped,
             mta_torque_scaled: c.mta_torque_scaled,
         }

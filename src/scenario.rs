@@ -248,10 +248,17 @@ impl Scenario {
                 t: dfac_ipc::FRAME_PERIOD_S,
                 gps_period: p.gps.period_s,
                 mass: p.spacecraft.mass_kg,
-                inertia: [p.spacecraft.inertia_kgm2[0], p.spacecraft.inertia_kgm2[1], p.spacecraft.inertia_kgm2[2]],
+                inertia: [
+                    p.spacecraft.inertia_kgm2[0],
+                    p.spacecraft.inertia_kgm2[1],
+                    p.spacecraft.inertia_kgm2[2],
+                ],
                 b_mta: dfac_sim::actuators::MtaGeometry::new(&p.mta).wrench_matrix(),
                 mta_max: p.mta.max_thrust_mn * 1e-3,
-                ita_range: [p.ita.thrust_range_mn[0] * 1e-3, p.ita.thrust_range_mn[1] * 1e-3],
+                ita_range: [
+                    p.ita.thrust_range_mn[0] * 1e-3,
+                    p.ita.thrust_range_mn[1] * 1e-3,
+                ],
                 ita_slew: p.ita.slew_mn_s * 1e-3,
                 ita_resolution: p.ita.resolution_un * 1e-6,
             },
@@ -358,7 +365,10 @@ mod tests {
     #[test]
     fn unstable_eigenvalue_set_is_refused_with_the_key() {
         let e = err("[dfac]\nml2_eigenvalues = [0.999, 0.998, 1.001, 0.997, 0.996]\n");
-        assert!(e.contains("dfac.ml2_eigenvalues") && e.contains("1.001"), "{e}");
+        assert!(
+            e.contains("dfac.ml2_eigenvalues") && e.contains("1.001"),
+            "{e}"
+        );
         let e = err("[dfac]\nml1_linear_eigenvalues = [0.5, 0.5]\n");
         assert!(e.contains("dfac.ml1_linear_eigenvalues"), "{e}");
     }

@@ -293,7 +293,8 @@ pub fn write(
         )?;
     }
 
-    // TABLE 1 cells on truth.
+    // TABLE 1 cells on truth, and the paper's Fig. 4 (a) and Fig. 5 (q, Delta omega,
+    // omega_dot) for every axis: root PSD against the mask, with the data as CSV.
     let mut table = Vec::new();
     for var in Variable::ALL {
         let cols = match var {
@@ -302,11 +303,46 @@ pub fn write(
             Variable::DeltaOmega => &c.delta_omega,
             Variable::Q => &c.q,
         };
+        let (fig, title) = match var {
+            Variable::A => (
+                "fig4_a",
+                "Residual non-gravitational acceleration a, LORF (Fig. 4)",
+            ),
+            Variable::OmegaDot => ("fig5_omega_dot", "Angular acceleration omega_dot (Fig. 5)"),
+            Variable::DeltaOmega => ("fig5_delta_omega", "Rate w.r.t. LORF Delta omega (Fig. 5)"),
+            Variable::Q => ("fig5_q", "Attitude w.r.t. LORF q (Fig. 5)"),
+        };
+        let mut plot = Plot::new(title, "frequency [Hz]", var.unit()).log_log();
+        let mut freqs = Vec::new();
+        let mut data = Vec::new();
         for (k, col) in cols.iter().enumerate() {
             let span = &col[skip..];
             let mean = span.iter().sum::<f64>() / span.len() as f64;
-            table.extend(table1::judge(var, k, &spectrum(col)?, FS, mean));
+            let p = spectrum(col)?;
+            table.extend(table1::judge(var, k, &p, FS, mean));
+            let r = root(&p, 1e6);
+            plot.push(Series::line(
+                format!("{} {}", var.name(), AXES[k]),
+                p.freqs.clone(),
+                r.clone(),
+            ));
+            freqs = p.freqs;
+            data.push(r);
         }
+        let (mx, my) = var.mask(FS, freqs[1]);
+        plot.push(Series::mask(
+            "TABLE 1",
+            mx,
+            my.iter().map(|b| b * 1e6).collect(),
+            MaskShape::Stepped,
+        ));
+        figs.save(&format!("{fig}.svg"), &plot)?;
+        figs.csv(
+            &format!("{fig}.csv"),
+            &["freq_hz", "x", "y", "z"],
+            &freqs,
+            &data,
+        )?;
     }
 
     let seg = drag_psd.segments;
@@ -317,7 +353,10 @@ pub fn write(
         hi = hi.max(v);
         sum += v;
     }
-    let failures = table.iter().filter(|c| !c.pass || c.rms.is_some_and(|r| !r.2)).count();
+    let failures = table
+        .iter()
+        .filter(|c| !c.pass || c.rms.is_some_and(|r| !r.2))
+        .count();
     figs.files.push("report.md".into());
     figs.files.push("summary.json".into());
     let summary = Summary {
@@ -408,7 +447,11 @@ pub fn markdown(s: &Summary) -> String {
         );
     }
     if let Some(c) = &s.dfac_counters {
-        let _ = writeln!(m, "DFAC counters: {}\n", serde_json::to_string(c).unwrap_or_default());
+        let _ = writeln!(
+            m,
+            "DFAC counters: {}\n",
+            serde_json::to_string(c).unwrap_or_default()
+        );
     }
     let _ = writeln!(
         m,
@@ -463,10 +506,17 @@ pub fn terminal_table(s: &Summary) -> String {
         s.table1_failures,
         s.table1.len()
     );
-    let _ = writeln!(m, "    {:<12} {:>14} {:>8} {:>8} {:>10}", "variable", "F0", "F1", "F2", "F0 RMS");
+    let _ = writeln!(
+        m,
+        "    {:<12} {:>14} {:>8} {:>8} {:>10}",
+        "variable", "F0", "F1", "F2", "F0 RMS"
+    );
     for var in Variable::ALL {
         let mut row = format!("    {:<12}", var.name());
-        for (k, band) in [table1::Band::F0, table1::Band::F1, table1::Band::F2].into_iter().enumerate() {
+        for (k, band) in [table1::Band::F0, table1::Band::F1, table1::Band::F2]
+            .into_iter()
+            .enumerate()
+        {
             let worst = s
                 .table1
                 .iter()

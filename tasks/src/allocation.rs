@@ -70,7 +70,11 @@ impl Allocator {
             return Err(AllocationError::MaxThrust(max));
         }
         let scale = b.abs().max();
-        let mut nulls = [SVector::<f64, N_MTA>::repeat(1.0), SVector::zeros(), SVector::zeros()];
+        let mut nulls = [
+            SVector::<f64, N_MTA>::repeat(1.0),
+            SVector::zeros(),
+            SVector::zeros(),
+        ];
         for ring in 0..2 {
             for &k in &PAIRS[ring][0] {
                 nulls[1 + ring][k] = 1.0;
@@ -90,7 +94,9 @@ impl Allocator {
         if !(smin > 1e-9 * scale) {
             return Err(AllocationError::Rank(smin));
         }
-        let pinv = svd.pseudo_inverse(1e-12 * scale).map_err(|_| AllocationError::Rank(smin))?;
+        let pinv = svd
+            .pseudo_inverse(1e-12 * scale)
+            .map_err(|_| AllocationError::Rank(smin))?;
         Ok(Self { b, pinv, max })
     }
 
@@ -161,7 +167,8 @@ impl Allocator {
                 torque_scale: 1.0,
             };
         }
-        let with = |fs: f64, ts: f64| Demand::new(d[0] * fs, d[1] * fs, d[2] * ts, d[3] * ts, d[4] * ts);
+        let with =
+            |fs: f64, ts: f64| Demand::new(d[0] * fs, d[1] * fs, d[2] * ts, d[3] * ts, d[4] * ts);
         // Zero demand is always feasible (all thrusters off), so both bisections are bracketed.
         let bisect = |f: &dyn Fn(f64) -> Demand| {
             let (mut ok, mut bad) = (0.0, 1.0);

@@ -10,7 +10,7 @@
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
-use crate::allocation::{Allocator, AllocationError, Demand};
+use crate::allocation::{AllocationError, Allocator, Demand};
 use crate::gains::{EigenvalueSets, GainError, Gains};
 use crate::ml1::Ml1Axis;
 use crate::ml2::Ml2Axis;
@@ -33,14 +33,16 @@ pub mod health {
     pub const GPS_LOST: u32 = 1 << 5;
     /// The LORF reference is not initialised yet (no GPS fix so far): attitude law idle.
     pub const REFERENCE_NOT_READY: u32 = 1 << 6;
-    /// The ITA command was limited (range or slew).
-    pub const ITA_LIMITED: u32 = 1 << 7;
+    /// The ITA demand was outside the thrust range: the command is at a range limit.
+    pub const ITA_SATURATED: u32 = 1 << 7;
     /// Part of the lateral force demand was dropped by the MTA allocation.
     pub const MTA_FORCE_DROPPED: u32 = 1 << 8;
     /// The torque demand was scaled down by the MTA allocation.
     pub const MTA_TORQUE_SCALED: u32 = 1 << 9;
     /// The active star tracker changed in this frame.
     pub const STU_SWITCHED: u32 = 1 << 10;
+    /// The ITA command was slew-rate limited.
+    pub const ITA_SLEW_LIMITED: u32 = 1 << 11;
 }
 
 /// Nominal spacecraft and actuator data the flight software is built with.
@@ -108,8 +110,10 @@ pub struct Counters {
     pub stu_rejected: u32,
     /// Frames without a star-tracker quaternion.
     pub stu_missing: u32,
-    /// Frames with the ITA command limited.
-    pub ita_limited: u32,
+    /// Frames with the ITA demand outside its range.
+    pub ita_saturated: u32,
+    /// Frames with the ITA command slew-limited.
+    pub ita_slew_limited: u32,
     /// Frames with lateral force dropped.
     pub mta_force_dropped: u32,
     /// Frames with torque scaled.
@@ -204,20 +208,23 @@ impl Dfac {
 
     /// ITA command for an along-track force demand `f` (N): range, slew and resolution as
     /// the actuator will apply them, so the embedded model sees the applied thrust.
+    /// Returns (command, saturated, slew-limited).
     #[inline]
-    fn ita_command(&mut self, f: f64) -> (f64, bool) {
+    fn ita_command(&mut self, f: f64) -> (f64, bool, bool) {
         let n = &self.nominal;
         let [lo, hi] = n.ita_range;
-        let mut u = f.clamp(lo, hi);
+        let ranged = f.clamp(lo, hi);
+        let mut u = ranged;
         if let Some(last) = self.ita_last {
             let s = n.ita_slew * n.t;
             u = u.clamp(last - s, last + s);
         }
+        let slewed = u != ranged;
         if n.ita_resolution > 0.0 {
             u = libm::round(u / n.ita_resolution) * n.ita_resolution;
         }
         self.ita_last = Some(u);
-        (u, (u - f).abs() > 0.5 * n.ita_resolution.max(1e-12))
+        (u, ranged != f, slewed)
     }
 
     /// One frame.
@@ -271,7 +278,9 @@ impl Dfac {
             let q = s.stu_quaternion;
             let n2 = q.iter().map(|x| x * x).sum::<f64>();
             if q.iter().all(|x| x.is_finite()) && (n2 - 1.0).abs() < 1e-6 {
-                Some(UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])))
+                Some(UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                    q[0], q[1], q[2], q[3],
+                )))
             } else {
                 health |= health::STU_REJECTED;
                 self.counters.stu_rejected += 1;
@@ -296,13 +305,31 @@ impl Dfac {
         } else if fix.is_some() {
             self.last_gps_frame = Some(s.frame);
         }
-        if self.last_gps_frame.is_some_and(|f| s.frame.saturating_sub(f) > GPS_TIMEOUT_FRAMES) {
+        if self
+            .last_gps_frame
+            .is_some_and(|f| s.frame.saturating_sub(f) > GPS_TIMEOUT_FRAMES)
+        {
             health |= health::GPS_LOST;
         }
         let (r, v) = self.ml3.state();
+        // LORF and its rotation rate about j_O, the turn rate of the velocity direction
+        // w_L = (v x a) . j_O / v^2 (on a slightly eccentric orbit this differs from omega_O of
+        // eq. 4 at 1 and 2 cycles per orbit), and its derivative
+        // (v x a_dot) . j_O / v^2 - 2 w_L (v . a) / v^2 with a_dot = (da/dr) v from a central
+        // difference of the on-board gravity along v: the reference generator's known inputs to
+        // the attitude chains, smooth (no steps at GPS corrections).
         let reference = self.ml3.ready().then(|| {
-            let w_o = r.cross(&v).norm() / r.norm_squared();
-            (lorf(&r, &v), w_o)
+            let r_o = lorf(&r, &v);
+            let j = r_o.column(1).into_owned();
+            let a = crate::ml3::gravity_j2(&r) + self.ml3.gravity_residual();
+            let h = 1.0; // s: gravity changes by ~1e-3 of itself, far above round-off
+            let a_dot = (crate::ml3::gravity_j2(&(r + v * h))
+                - crate::ml3::gravity_j2(&(r - v * h)))
+                / (2.0 * h);
+            let v2 = v.norm_squared();
+            let w_l = v.cross(&a).dot(&j) / v2;
+            let w_l_dot = v.cross(&a_dot).dot(&j) / v2 - 2.0 * w_l * v.dot(&a) / v2;
+            (r_o, w_l, w_l_dot)
         });
 
         // ML1: disturbance estimates for the coming frame.
@@ -315,25 +342,33 @@ impl Dfac {
 
         // ML2 and the attitude law (eq. 23, 26).
         let mut c_q = [0.0; 3];
-        let mut w_o = 0.0;
-        if let Some((r_o, wo)) = reference {
-            w_o = wo;
+        let mut kin = [0.0; 3];
+        if let Some((r_o, w_o, w_o_dot)) = reference {
             let y_q = stu.map(|q| {
                 let m: Matrix3<f64> = r_o.transpose() * q.to_rotation_matrix().into_inner();
                 euler_zyx(&m)
             });
             if self.ml2.is_none() {
                 if let Some(q0) = y_q {
-                    self.ml2 = Some(core::array::from_fn(|c| Ml2Axis::new(self.gains.ml2, t, q0[c])));
+                    self.ml2 = Some(core::array::from_fn(|c| {
+                        Ml2Axis::new(self.gains.ml2, t, q0[c])
+                    }));
                 }
             }
             if let Some(ml2) = self.ml2.as_mut() {
+                // Known inputs of the rate chains (Delta omega_dot = omega_dot - Omega x
+                // Delta omega - omega_O_dot j): roll-yaw coupling at orbit rate and the LORF's
+                // own pitch acceleration on a slightly eccentric orbit.
+                let (rx, rz) = (ml2[0].rate(), ml2[2].rate());
+                kin = [-w_o * rz, -w_o_dot, w_o * rx];
                 let k = self.gains.attitude;
                 for c in 0..3 {
-                    // eq. 26 with the drift state of d_q: its white part w0 carries the raw
-                    // star-tracker noise (a0 e), which would reach the MBW through C_q.
+                    // eq. 26 with the drift state of d_q (its white part w0 carries the raw
+                    // star-tracker noise, which would reach the MBW through C_q), and the known
+                    // inputs cancelled like the estimated disturbance.
                     ml2[c].measure(y_q.map(|y| y[c]));
-                    c_q[c] = -k.k1 * ml2[c].attitude() - k.k2 * ml2[c].rate() - ml2[c].drift();
+                    c_q[c] =
+                        -k.k1 * ml2[c].attitude() - k.k2 * ml2[c].rate() - ml2[c].drift() - kin[c];
                 }
             }
         } else {
@@ -342,10 +377,14 @@ impl Dfac {
 
         // Drag-free law (eq. 25), forces and torques with the nominal mass and inertia.
         let n = self.nominal;
-        let (u_t, limited) = self.ita_command(-d_lin[0] * n.mass);
-        if limited {
-            health |= health::ITA_LIMITED;
-            self.counters.ita_limited += 1;
+        let (u_t, saturated, slewed) = self.ita_command(-d_lin[0] * n.mass);
+        if saturated {
+            health |= health::ITA_SATURATED;
+            self.counters.ita_saturated += 1;
+        }
+        if slewed {
+            health |= health::ITA_SLEW_LIMITED;
+            self.counters.ita_slew_limited += 1;
         }
         let demand = Demand::new(
             -d_lin[1] * n.mass,
@@ -368,7 +407,11 @@ impl Dfac {
         let u_m = SMatrix::<f64, N_MTA, 1>::from_column_slice(&a.thrust);
         let w = self.alloc.matrix() * u_m;
         let applied_lin = [u_t / n.mass, w[0] / n.mass, w[1] / n.mass];
-        let applied_ang = [w[2] / n.inertia[0], w[3] / n.inertia[1], w[4] / n.inertia[2]];
+        let applied_ang = [
+            w[2] / n.inertia[0],
+            w[3] / n.inertia[1],
+            w[4] / n.inertia[2],
+        ];
         for c in 0..3 {
             self.ml1_lin[c].update(applied_lin[c]);
             self.ml1_ang[c].update(applied_ang[c]);
@@ -376,9 +419,7 @@ impl Dfac {
         if let Some(ml2) = self.ml2.as_mut() {
             // The attitude chain is driven by the commanded attitude acceleration actually
             // delivered (what drag-free cancels, d_ang, is not attitude acceleration), plus the
-            // kinematic roll-yaw coupling at orbit rate (known input).
-            let (rx, rz) = (ml2[0].rate(), ml2[2].rate());
-            let kin = [-w_o * rz, 0.0, w_o * rx];
+            // known inputs computed above.
             for c in 0..3 {
                 ml2[c].update(applied_ang[c] + d_ang[c], kin[c]);
             }

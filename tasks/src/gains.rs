@@ -128,17 +128,43 @@ impl Ml2Gains {
         let a1 = c[2] / t2 - a0 * beta;
         let a2 = c[3] / t2 - a1 * beta;
         let b2 = c[4] / t2 - a2 * beta;
-        Self { a0, a1, a2, b2, beta }
+        Self {
+            a0,
+            a1,
+            a2,
+            b2,
+            beta,
+        }
     }
 
     /// Error dynamics of (q, rate, x1, x2, eta).
     pub fn closed_loop(&self, t: f64) -> SMatrix<f64, 5, 5> {
         SMatrix::<f64, 5, 5>::from_row_slice(&[
-            1.0, t, 0.0, 0.0, 0.0, //
-            -t * self.a0, 1.0, t, 0.0, 0.0, //
-            -self.a1, 0.0, 1.0, 1.0, 0.0, //
-            -self.a2, 0.0, 0.0, 1.0, -self.b2, //
-            1.0, 0.0, 0.0, 0.0, 1.0 - self.beta,
+            1.0,
+            t,
+            0.0,
+            0.0,
+            0.0, //
+            -t * self.a0,
+            1.0,
+            t,
+            0.0,
+            0.0, //
+            -self.a1,
+            0.0,
+            1.0,
+            1.0,
+            0.0, //
+            -self.a2,
+            0.0,
+            0.0,
+            1.0,
+            -self.b2, //
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0 - self.beta,
         ])
     }
 }
@@ -200,16 +226,40 @@ impl Ml3Gains {
     /// Error recursion M = P C of (r, v, x1, x2) per fix.
     pub fn closed_loop(&self, t3: f64) -> SMatrix<f64, 4, 4> {
         let c = SMatrix::<f64, 4, 4>::from_row_slice(&[
-            1.0, 0.0, 0.0, 0.0, //
-            -t3 * self.l0r, 1.0 - t3 * self.l0v, 0.0, 0.0, //
-            -self.l1r, 0.0, 1.0, 1.0, //
-            -self.l2r, 0.0, 0.0, 1.0,
+            1.0,
+            0.0,
+            0.0,
+            0.0, //
+            -t3 * self.l0r,
+            1.0 - t3 * self.l0v,
+            0.0,
+            0.0, //
+            -self.l1r,
+            0.0,
+            1.0,
+            1.0, //
+            -self.l2r,
+            0.0,
+            0.0,
+            1.0,
         ]);
         let p = SMatrix::<f64, 4, 4>::from_row_slice(&[
-            1.0, t3, 0.5 * t3 * t3, 0.0, //
-            0.0, 1.0, t3, 0.0, //
-            0.0, 0.0, 1.0, 0.0, //
-            0.0, 0.0, 0.0, 1.0,
+            1.0,
+            t3,
+            0.5 * t3 * t3,
+            0.0, //
+            0.0,
+            1.0,
+            t3,
+            0.0, //
+            0.0,
+            0.0,
+            1.0,
+            0.0, //
+            0.0,
+            0.0,
+            0.0,
+            1.0,
         ]);
         p * c
     }
@@ -289,7 +339,10 @@ macro_rules! closed_loop_eigenvalues {
 /// Largest closed-loop eigenvalue modulus.
 macro_rules! spectral_radius {
     ($m:expr) => {
-        closed_loop_eigenvalues!($m).iter().map(|c| libm::hypot(c.re, c.im)).fold(0.0, f64::max)
+        closed_loop_eigenvalues!($m)
+            .iter()
+            .map(|c| libm::hypot(c.re, c.im))
+            .fold(0.0, f64::max)
     };
 }
 
@@ -328,8 +381,14 @@ impl Gains {
             max_modulus: 0.0,
         };
         let m = [
-            stable(Loop::Ml1Linear, spectral_radius!(g.ml1_linear.closed_loop()))?,
-            stable(Loop::Ml1Angular, spectral_radius!(g.ml1_angular.closed_loop()))?,
+            stable(
+                Loop::Ml1Linear,
+                spectral_radius!(g.ml1_linear.closed_loop()),
+            )?,
+            stable(
+                Loop::Ml1Angular,
+                spectral_radius!(g.ml1_angular.closed_loop()),
+            )?,
             stable(Loop::Ml2, spectral_radius!(g.ml2.closed_loop(t)))?,
             stable(Loop::Ml3, spectral_radius!(g.ml3.closed_loop(t3)))?,
             stable(Loop::Attitude, spectral_radius!(g.attitude.closed_loop(t)))?,
@@ -364,7 +423,12 @@ mod tests {
         // Distinct, well-separated eigenvalues: the QR eigen-solver is accurate to ~1e-13 on
         // these O(1) matrices, so 1e-9 is the tolerance with margin.
         for k in 0..N {
-            assert!((re[k] - w[k]).abs() < 1e-9, "eigenvalue {} vs {} (all {re:?})", re[k], w[k]);
+            assert!(
+                (re[k] - w[k]).abs() < 1e-9,
+                "eigenvalue {} vs {} (all {re:?})",
+                re[k],
+                w[k]
+            );
         }
         assert!(im < 1e-9, "spurious imaginary part {im}");
     }
@@ -373,18 +437,39 @@ mod tests {
     fn gains_reproduce_their_eigenvalue_sets() {
         let t = 0.1;
         let ml1 = [0.5, 0.55, 0.6];
-        check_set(closed_loop_eigenvalues!(Ml1Gains::from_eigenvalues(&ml1).closed_loop()).as_slice(), &ml1);
+        check_set(
+            closed_loop_eigenvalues!(Ml1Gains::from_eigenvalues(&ml1).closed_loop()).as_slice(),
+            &ml1,
+        );
         let ml1b = [0.2, 0.7, -0.3];
-        check_set(closed_loop_eigenvalues!(Ml1Gains::from_eigenvalues(&ml1b).closed_loop()).as_slice(), &ml1b);
+        check_set(
+            closed_loop_eigenvalues!(Ml1Gains::from_eigenvalues(&ml1b).closed_loop()).as_slice(),
+            &ml1b,
+        );
         let ml2 = [0.995, 0.99, 0.985, 0.98, 0.97];
-        check_set(closed_loop_eigenvalues!(Ml2Gains::from_eigenvalues(&ml2, t).closed_loop(t)).as_slice(), &ml2);
+        check_set(
+            closed_loop_eigenvalues!(Ml2Gains::from_eigenvalues(&ml2, t).closed_loop(t)).as_slice(),
+            &ml2,
+        );
         let ml3 = [0.97, 0.975, 0.98, 0.985];
-        check_set(closed_loop_eigenvalues!(Ml3Gains::from_eigenvalues(&ml3, 1.0).closed_loop(1.0)).as_slice(), &ml3);
+        check_set(
+            closed_loop_eigenvalues!(Ml3Gains::from_eigenvalues(&ml3, 1.0).closed_loop(1.0))
+                .as_slice(),
+            &ml3,
+        );
         // The default scenario's sets: clustered just inside 1.
         let ml2d = [0.99975, 0.9997, 0.99965, 0.9996, 0.99955];
-        check_set(closed_loop_eigenvalues!(Ml2Gains::from_eigenvalues(&ml2d, t).closed_loop(t)).as_slice(), &ml2d);
+        check_set(
+            closed_loop_eigenvalues!(Ml2Gains::from_eigenvalues(&ml2d, t).closed_loop(t))
+                .as_slice(),
+            &ml2d,
+        );
         let att = [0.999, 0.998];
-        check_set(closed_loop_eigenvalues!(AttitudeGains::from_eigenvalues(&att, t).closed_loop(t)).as_slice(), &att);
+        check_set(
+            closed_loop_eigenvalues!(AttitudeGains::from_eigenvalues(&att, t).closed_loop(t))
+                .as_slice(),
+            &att,
+        );
     }
 
     #[test]
@@ -412,11 +497,23 @@ mod tests {
         let mut bad = ok;
         bad.ml2[2] = 1.02;
         let e = Gains::new(&bad, 0.1, 1.0).unwrap_err();
-        assert_eq!(e, GainError::Requested { which: Loop::Ml2, value: 1.02 });
+        assert_eq!(
+            e,
+            GainError::Requested {
+                which: Loop::Ml2,
+                value: 1.02
+            }
+        );
         let s = format!("{e}");
         assert!(s.contains("dfac.ml2_eigenvalues") && s.contains("1.02"));
         let mut nan = ok;
         nan.attitude[0] = f64::NAN;
-        assert!(matches!(Gains::new(&nan, 0.1, 1.0), Err(GainError::Requested { which: Loop::Attitude, .. })));
+        assert!(matches!(
+            Gains::new(&nan, 0.1, 1.0),
+            Err(GainError::Requested {
+                which: Loop::Attitude,
+                ..
+            })
+        ));
     }
 }

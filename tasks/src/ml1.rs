@@ -101,10 +101,16 @@ mod tests {
         // A parabola is outside D^(2) (it needs a third integrator): the residual settles at
         // the final value 2c / l2 of the sensitivity, l2 = 0.5 * 0.45 * 0.4 = 0.09.
         let [_, last] = run(|i| 1e-9 * (i * i) as f64, 600);
-        assert!((last - 2e-9 / 0.09).abs() < 1e-15, "parabola residual {last:e}");
+        assert!(
+            (last - 2e-9 / 0.09).abs() < 1e-15,
+            "parabola residual {last:e}"
+        );
         // A slow sinusoid (drag at orbit frequency, 0.18 mHz, 1e-5 m/s^2): the sensitivity at
         // s = j 2 pi f T is |s|^2 / l2 ~ (1.1e-4)^2 / 0.06 = 2e-7, so the residual is ~2e-12.
-        let [w, _] = run(|i| 1e-5 * (2.0 * core::f64::consts::PI * 1.8e-4 * 0.1 * i as f64).sin(), 40_000);
+        let [w, _] = run(
+            |i| 1e-5 * (2.0 * core::f64::consts::PI * 1.8e-4 * 0.1 * i as f64).sin(),
+            40_000,
+        );
         assert!(w < 1e-11, "orbital residual {w:e}");
     }
 }

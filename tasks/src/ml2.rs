@@ -63,7 +63,11 @@ impl Ml2Axis {
             None => 0.0,
         };
         let g = &self.gains;
-        self.w = [g.a0 * self.e, g.a1 * self.e, g.a2 * self.e + g.b2 * self.eta];
+        self.w = [
+            g.a0 * self.e,
+            g.a1 * self.e,
+            g.a2 * self.e + g.b2 * self.eta,
+        ];
         self.x1 + self.w[0]
     }
 

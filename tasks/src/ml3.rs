@@ -212,7 +212,9 @@ mod tests {
         let mut past = [truth; HISTORY];
         let mut seed = 1u64;
         let mut noise = |s: f64| {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             s * (((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0) * 3f64.sqrt()
         };
         for i in 0..20_000u64 {
