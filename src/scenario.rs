@@ -61,7 +61,8 @@ pub struct RunConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReportConfig {
-    /// Initial transient excluded from spectra and statistics, s.
+    /// Initial transient excluded from spectra and statistics, s (at most half of a shorter
+    /// run is excluded; the value used is recorded in `summary.json`).
     pub transient_s: f64,
     /// Welch segment length, samples (the largest power of two that fits is used for shorter
     /// runs, and recorded).
@@ -201,7 +202,7 @@ impl Scenario {
             "report.transient_s",
             self.report.transient_s,
             0.0,
-            self.run.duration_s.max(0.0),
+            30.0 * 86_400.0,
         )?;
         range("report.welch_overlap", self.report.welch_overlap, 0.0, 0.9)?;
         let n = self.report.welch_nperseg;

@@ -781,16 +781,13 @@ fn write_histogram(out: &Path, lat: &[u64], report: &TimingReport) -> anyhow::Re
     }
     std::fs::write(out.join("release_latency_frames.csv"), raw)
         .context("writing release_latency_frames.csv")?;
-    // Step outline of the non-empty bins (a log axis cannot show empty ones).
+    // One bar per non-empty bin, from a base of 0.5 (a log axis cannot show zero); a NaN
+    // point lifts the pen between bars.
     let (mut xs, mut ys) = (Vec::new(), Vec::new());
-    for (i, &c) in b.iter().enumerate() {
-        if c == 0 {
-            xs.push(i as f64);
-            ys.push(f64::NAN); // breaks the line
-            continue;
-        }
-        xs.extend([i as f64, (i + 1) as f64]);
-        ys.extend([c as f64, c as f64]);
+    for (i, &c) in b.iter().enumerate().filter(|(_, &c)| c > 0) {
+        let (lo, hi, c) = (i as f64, (i + 1) as f64, c as f64);
+        xs.extend([lo, lo, hi, hi, hi]);
+        ys.extend([0.5, c, c, 0.5, f64::NAN]);
     }
     let peak = b.iter().copied().max().unwrap_or(1).max(1) as f64;
     let r = &report.release_latency;

@@ -262,3 +262,325 @@ mod cli {
         );
     }
 }
+
+mod allocation {
+    use dfac::scenario::Scenario;
+    use dfac_tasks::allocation::{Allocator, Demand};
+    use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+    use rand::{Rng, SeedableRng};
+
+    fn allocator() -> Allocator {
+        let n = Scenario::default_scenario().dfac_config().unwrap().nominal;
+        Allocator::new(n.b_mta, n.mta_max).unwrap()
+    }
+
+    /// Brute-force LP: u = B^+ d + N x over the 3-D null space; the optimum of min sum(u)
+    /// subject to 0 <= u <= max is at a vertex, where three of the 16 bounds are active:
+    /// enumerate all C(16, 3) = 560 triples, keep the feasible ones, take the least sum.
+    fn brute_force(b: &SMatrix<f64, 5, 8>, max: f64, d: &Demand) -> Option<f64> {
+        let svd = b.svd(true, true);
+        let pinv = svd.pseudo_inverse(1e-12).unwrap();
+        let up = pinv * d;
+        let vt = svd.v_t.unwrap();
+        // Null space: rows 5..8 of V^T for the full SVD; nalgebra's thin SVD gives 5 rows, so
+        // build the null space from the two-ring vectors instead and orthonormalise (QR).
+        let _ = vt;
+        let mut n = SMatrix::<f64, 8, 3>::zeros();
+        for k in 0..8 {
+            n[(k, 0)] = 1.0;
+        }
+        for (col, base) in [(1, 0), (2, 4)] {
+            n[(base, col)] = 1.0;
+            n[(base + 2, col)] = 1.0;
+            n[(base + 1, col)] = -1.0;
+            n[(base + 3, col)] = -1.0;
+        }
+        assert!((b * n).norm() < 1e-12, "null space");
+        let mut best: Option<f64> = None;
+        let rows: Vec<(SVector<f64, 3>, f64)> = (0..16)
+            .map(|c| {
+                let k = c % 8;
+                // constraint a . x <= rhs
+                let a = n.row(k).transpose();
+                if c < 8 {
+                    (-a, up[k]) // u_k >= 0  <=>  -N_k x <= up_k
+                } else {
+                    (a, max - up[k]) // u_k <= max
+                }
+            })
+            .collect();
+        for i in 0..16 {
+            for j in i + 1..16 {
+                for k in j + 1..16 {
+                    let m = Matrix3::from_rows(&[
+                        rows[i].0.transpose(),
+                        rows[j].0.transpose(),
+                        rows[k].0.transpose(),
+                    ]);
+                    let Some(inv) = m.try_inverse() else { continue };
+                    let x = inv * Vector3::new(rows[i].1, rows[j].1, rows[k].1);
+                    let u = up + n * x;
+                    if u.iter().all(|&v| v >= -1e-12 && v <= max + 1e-12) {
+                        let s = u.sum();
+                        best = Some(best.map_or(s, |b: f64| b.min(s)));
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn exact_bounded_and_least_thrust_on_random_demands() {
+        let a = allocator();
+        let b = *a.matrix();
+        let max = a.max_thrust();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut feasible, mut infeasible) = (0, 0);
+        for _ in 0..400 {
+            // Forces up to 3 mN, torques up to 5 mN m: spans feasible and saturating demands.
+            let d = Demand::new(
+                rng.random_range(-3e-3..3e-3),
+                rng.random_range(-3e-3..3e-3),
+                rng.random_range(-5e-4..5e-4),
+                rng.random_range(-5e-3..5e-3),
+                rng.random_range(-5e-3..5e-3),
+            );
+            let got = a.solve_exact(&d);
+            let reference = brute_force(&b, max, &d);
+            assert_eq!(
+                got.is_some(),
+                reference.is_some(),
+                "feasibility disagrees for {d:?}"
+            );
+            let alloc = a.allocate(&d);
+            assert!(
+                alloc.thrust.iter().all(|&u| (0.0..=max).contains(&u)),
+                "bounds {:?}",
+                alloc.thrust
+            );
+            if let (Some(u), Some(best)) = (got, reference) {
+                feasible += 1;
+                let w = b * SVector::<f64, 8>::from_column_slice(&u);
+                // Exact: the wrench equals the demand to round-off (1e-12 relative to demands of
+                // ~1e-3 N and N m, summed over 8 thrusters through B^+).
+                assert!((w - d).norm() < 1e-14, "residual {:e}", (w - d).norm());
+                // Least thrust: equal to the LP optimum to the same round-off.
+                let sum: f64 = u.iter().sum();
+                assert!((sum - best).abs() < 1e-14, "sum {sum} vs LP {best}");
+                assert_eq!(alloc.force_scale, 1.0);
+            } else {
+                infeasible += 1;
+                // Saturated: forces dropped first, so torques are kept whenever they fit alone.
+                assert!(alloc.force_scale < 1.0 || alloc.torque_scale < 1.0);
+                let w = b * SVector::<f64, 8>::from_column_slice(&alloc.thrust);
+                let ts = alloc.torque_scale;
+                for k in 2..5 {
+                    assert!((w[k] - ts * d[k]).abs() < 1e-12, "torque {k} not as scaled");
+                }
+            }
+        }
+        assert!(
+            feasible > 50 && infeasible > 50,
+            "{feasible} feasible, {infeasible} infeasible"
+        );
+    }
+}
+
+mod garbage {
+    use dfac::scenario::Scenario;
+    use dfac_ipc::{mode, SensorFrame};
+    use dfac_tasks::Dfac;
+    use proptest::prelude::*;
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(f64::MAX),
+            Just(-f64::MAX),
+            Just(f64::MIN_POSITIVE),
+            Just(0.0),
+            -1e9..1e9f64,
+            -1e-4..1e-4f64,
+            any::<f64>(),
+        ]
+    }
+
+    fn frame() -> impl Strategy<Value = SensorFrame> {
+        (
+            any::<u64>(),
+            any_f64(),
+            any::<u32>(),
+            any::<u32>(),
+            prop::array::uniform3(any_f64()),
+            prop::array::uniform3(any_f64()),
+            prop::array::uniform3(any_f64()),
+            prop::array::uniform3(any_f64()),
+            any_f64(),
+            prop::array::uniform4(any_f64()),
+        )
+            .prop_map(|(frame, time, valid, stu_unit, gl, ga, gp, gv, gt, q)| {
+                SensorFrame {
+                    frame,
+                    time,
+                    valid,
+                    stu_unit,
+                    grad_linear: gl,
+                    grad_angular: ga,
+                    gps_position: gp,
+                    gps_velocity: gv,
+                    gps_time: gt,
+                    stu_quaternion: q,
+                }
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        #[test]
+        fn garbage_never_gives_nan_or_out_of_range_commands(frames in prop::collection::vec(frame(), 1..40)) {
+            let cfg = Scenario::default_scenario().dfac_config().unwrap();
+            let n = cfg.nominal;
+            let mut d = Dfac::new(&cfg).unwrap();
+            for s in &frames {
+                let c = d.step(s);
+                prop_assert!(c.ita_thrust.is_finite() && c.ita_thrust >= n.ita_range[0] && c.ita_thrust <= n.ita_range[1]);
+                prop_assert!(c.mta_thrust.iter().all(|u| u.is_finite() && *u >= 0.0 && *u <= n.mta_max));
+                prop_assert!(c.mode == mode::DFAC || c.mode == mode::SAFE);
+            }
+        }
+    }
+}
+
+mod closed_loop {
+    use dfac::runner::{closed_loop, RunOptions};
+    use dfac::scenario::{Overrides, Scenario};
+    use dfac_sim::config::SolarPreset;
+
+    use super::common::temp_dir;
+
+    fn run(solar: SolarPreset, name: &str) -> (dfac::report::Summary, dfac::runner::DfacCounters) {
+        // 3 h: 1 h transient, 2 h analysed in 16384-sample (27 min) half-overlapping segments.
+        let text = "[report]\ntransient_s = 3600.0\nwelch_nperseg = 16384\n";
+        let scn = Scenario::load(
+            Some((text, "test")),
+            &Overrides {
+                duration_s: Some(3.0 * 3600.0),
+                solar: Some(solar),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let dir = temp_dir(name);
+        let opts = RunOptions {
+            out_dir: dir.clone(),
+            telemetry_every: 0,
+            progress: false,
+        };
+        let out = closed_loop(&scn, &opts).unwrap();
+        let counters = out.counters.unwrap();
+        let s = dfac::report::write(&scn, &out, &dir, "closed_loop").unwrap();
+        std::fs::remove_dir_all(dir).ok();
+        (s, counters)
+    }
+
+    fn f1_f2(s: &dfac::report::Summary) -> Vec<&dfac::report::table1::Cell> {
+        use dfac::report::table1::Band;
+        s.table1
+            .iter()
+            .filter(|c| c.band == Band::F1 || c.band == Band::F2)
+            .collect()
+    }
+
+    #[test]
+    fn table1_f1_f2_met_over_3_hours() {
+        // Mean solar activity: the ITA range (20 mN) covers the drag.
+        let (s, counters) = run(SolarPreset::Mean, "cl-mean");
+        let cells = f1_f2(&s);
+        assert_eq!(
+            cells.len(),
+            18,
+            "F1 for all four variables, F2 for a and omega_dot, 3 axes"
+        );
+        for c in &cells {
+            assert!(
+                c.pass,
+                "{:?} axis {} {:?}: {:e} > {:e}",
+                c.variable, c.axis, c.band, c.measured, c.bound
+            );
+        }
+        // Only the first frames, before ML1 has any estimate (demand 0 N, below the 1 mN floor).
+        assert!(counters.ita_saturated <= 5, "{counters:?}");
+    }
+
+    #[test]
+    fn worst_case_fails_only_where_the_ita_saturates() {
+        // Worst solar activity at 250 km: the drag exceeds the ITA's 20 mN for part of each orbit.
+        // Every F1/F2 cell but the along-track one passes, and that one fails with the ITA at its
+        // limit for over 5 % of the frames: the verdict names the physical cause.
+        use dfac::report::table1::{Band, Variable};
+        let (s, counters) = run(SolarPreset::Worst, "cl-worst");
+        for c in f1_f2(&s) {
+            let along_track_f1 = c.variable == Variable::A && c.axis == 0 && c.band == Band::F1;
+            assert_eq!(
+                c.pass, !along_track_f1,
+                "{:?} axis {} {:?}: {:e} vs {:e}",
+                c.variable, c.axis, c.band, c.measured, c.bound
+            );
+        }
+        assert!(
+            counters.ita_saturated as f64 > 0.05 * s.frames as f64,
+            "{counters:?}"
+        );
+    }
+}
+
+mod regression {
+    use dfac::runner::{closed_loop, RunOptions};
+    use dfac::scenario::{Overrides, Scenario};
+
+    use super::common::temp_dir;
+
+    const BLESSED: &str = "tests/data/command_hash.txt";
+
+    /// The command stream of a fixed short closed-loop run, hashed. An intended change re-blesses
+    /// it: `DFAC_BLESS=1 cargo test --test dfac regression`, then commit the file with the reason.
+    #[test]
+    fn command_stream_hash_is_blessed() {
+        let scn = Scenario::load(
+            None,
+            &Overrides {
+                duration_s: Some(600.0),
+                seed: Some(42),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let dir = temp_dir("regression");
+        let opts = RunOptions {
+            out_dir: dir.clone(),
+            telemetry_every: 0,
+            progress: false,
+        };
+        let a = closed_loop(&scn, &opts).unwrap();
+        let b = closed_loop(&scn, &opts).unwrap();
+        std::fs::remove_dir_all(dir).ok();
+        assert_eq!(
+            a.command_hash, b.command_hash,
+            "two runs in one process differ"
+        );
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(BLESSED);
+        if std::env::var_os("DFAC_BLESS").is_some() {
+            std::fs::write(&path, format!("{}\n", a.command_hash)).unwrap();
+        }
+        let blessed = std::fs::read_to_string(&path)
+            .expect("tests/data/command_hash.txt (bless with DFAC_BLESS=1)");
+        assert_eq!(
+            a.command_hash,
+            blessed.trim(),
+            "command stream changed; re-bless if intended"
+        );
+    }
+}

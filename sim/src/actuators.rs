@@ -129,7 +129,12 @@ impl Ita {
         }
         u = u.clamp(self.min, self.max);
         if self.resolution > 0.0 {
-            u = (u / self.resolution).round() * self.resolution;
+            // Nearest step inside the range (the range ends need not be steps).
+            let r = self.resolution;
+            u = (u / r)
+                .round()
+                .clamp((self.min / r).ceil(), (self.max / r).floor())
+                * r;
         }
         self.last = Some(u);
         (u + self.noise.sample()).max(0.0)
@@ -219,17 +224,19 @@ mod tests {
             position_m: [-2.6, 0.005, 0.0],
         };
         let mut ita = Ita::new(&cfg, &Streams::new(1));
-        // Below range: clamped to min, then quantised (1 mN is not a multiple of 12 uN).
-        assert!((ita.deliver(0.0) - 1e-3).abs() <= 6e-6);
+        // Below range: clamped to min, then to the nearest step inside the range (1 mN is not a
+        // multiple of 12 uN: 84 steps = 1.008 mN).
+        assert!((ita.deliver(0.0) - 84.0 * 12e-6).abs() < 1e-15);
         // Slew 2.5 mN/s over 0.1 s allows +0.25 mN per frame.
         let u = ita.deliver(10e-3);
-        assert!((u - 1.25e-3).abs() < 6e-6, "{u}"); // within half a resolution step
+        assert!((u - 1.258e-3).abs() < 6e-6, "{u}"); // 1.008 + 0.25 mN, to half a step
         assert_eq!((u / 12e-6).round() * 12e-6, u);
         for _ in 0..200 {
             ita.deliver(30e-3);
         }
-        assert!((ita.deliver(30e-3) - 20e-3).abs() < 6e-6);
-        assert!((ita.deliver(f64::NAN) - 20e-3).abs() < 6e-6);
+        // The largest step inside the range: 1666 x 12 uN = 19.992 mN.
+        assert!((ita.deliver(30e-3) - 1666.0 * 12e-6).abs() < 1e-15);
+        assert!((ita.deliver(f64::NAN) - 1666.0 * 12e-6).abs() < 1e-15);
         assert!((ita.thruster.direction.norm() - 1.0).abs() < 1e-15);
     }
 }

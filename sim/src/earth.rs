@@ -188,7 +188,7 @@ mod tests {
         let e = Epoch::parse("2000-01-01T12:00:00Z").unwrap();
         // GMST at J2000.0 is 280.46061837 deg by definition of the formula.
         assert!((e.gmst(0.0).to_degrees() - 280.460_618_37).abs() < 1e-9);
-        let d = e.gmst(86_164.0905) - e.gmst(0.0);
+        let d = e.gmst(86_164.090_5) - e.gmst(0.0);
         // One sidereal day turns the Earth once, to the precision of the rate constant.
         assert!((d - std::f64::consts::TAU).abs() < 1e-6, "{d}");
     }

@@ -169,14 +169,15 @@ pub fn write(
     out: &Path,
     mode: &'static str,
 ) -> anyhow::Result<Summary> {
-    let skip = ((scn.report.transient_s / dfac_ipc::FRAME_PERIOD_S).round() as usize)
+    // A run shorter than twice the transient keeps its second half.
+    let transient_s = scn.report.transient_s.min(0.5 * run.sim_time_s);
+    let skip = ((transient_s / dfac_ipc::FRAME_PERIOD_S).round() as usize)
         .min(run.columns.drag_along.len());
     let samples = run.columns.drag_along.len() - skip;
     let nperseg = scn.report.welch_nperseg.min(pow2_floor(samples));
     anyhow::ensure!(
         nperseg >= 16,
-        "run too short for spectra: {samples} samples after the {} s transient (need at least 16)",
-        scn.report.transient_s
+        "run too short for spectra: {samples} samples after the {transient_s} s transient (need at least 16)"
     );
     let noverlap = ((nperseg as f64 * scn.report.welch_overlap).round() as usize).min(nperseg - 1);
     let cfg = WelchConfig::new(FS, nperseg, noverlap);
@@ -379,7 +380,7 @@ pub fn write(
             segments: seg,
             df_hz: FS / nperseg as f64,
             samples,
-            transient_s: scn.report.transient_s,
+            transient_s,
             method:
                 "window=hann (periodic), detrend=constant, scaling=density, one-sided, average=mean",
         },

@@ -85,13 +85,13 @@ impl Allocator {
         }
         for (which, n) in nulls.iter().enumerate() {
             let residual = (b * n).norm();
-            if !(residual <= 1e-12 * scale) {
+            if residual.is_nan() || residual > 1e-12 * scale {
                 return Err(AllocationError::NullSpace { which, residual });
             }
         }
         let svd = b.svd(true, true);
         let smin = svd.singular_values.min();
-        if !(smin > 1e-9 * scale) {
+        if smin.is_nan() || smin <= 1e-9 * scale {
             return Err(AllocationError::Rank(smin));
         }
         let pinv = svd

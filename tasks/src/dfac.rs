@@ -221,7 +221,10 @@ impl Dfac {
         }
         let slewed = u != ranged;
         if n.ita_resolution > 0.0 {
-            u = libm::round(u / n.ita_resolution) * n.ita_resolution;
+            // Nearest step that stays inside the range (the range ends need not be steps).
+            let r = n.ita_resolution;
+            let q = libm::round(u / r).clamp(libm::ceil(lo / r), libm::floor(hi / r));
+            u = q * r;
         }
         self.ita_last = Some(u);
         (u, ranged != f, slewed)

@@ -175,10 +175,15 @@ impl Ml2Gains {
 /// The orbit is propagated continuously between fixes (acceleration x1 held over T3), so the
 /// error recursion per fix is `M = P C`: correction `C` (v += T3 w0, x1 += x2 + w1,
 /// x2 += w2) then exact propagation `P` (r += T3 v + T3^2/2 x1, v += T3 x1). Its
-/// characteristic polynomial (derived symbolically) is, with `a = T3 l0v / 2`:
-/// `s^4 + (T3^2 (l0r + l1r/2) + T3 l0v) s^3 + T3^2 (l0r + 3 l1r/2 + l2r/2 - a l1r) s^2
-/// + T3^2 (l1r + 3 l2r/2 - a (l1r + l2r)) s + T3^2 l2r (1 - a)`: linear in (l0r, l1r, l2r)
-/// for a given l0v, which a secant iteration on the s^3 coefficient finds.
+/// characteristic polynomial (derived symbolically) is, with `a = T3 l0v / 2`,
+///
+/// ```text
+/// s^4 + (T3^2 (l0r + l1r/2) + T3 l0v) s^3 + T3^2 (l0r + 3 l1r/2 + l2r/2 - a l1r) s^2
+///     + T3^2 (l1r + 3 l2r/2 - a (l1r + l2r)) s + T3^2 l2r (1 - a)
+/// ```
+///
+/// linear in (l0r, l1r, l2r) for a given l0v, which a secant iteration on the s^3
+/// coefficient finds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Ml3Gains {
     /// Position error into w0.

@@ -1,0 +1,126 @@
+//! Cost of one DFAC frame (all laws, inputs from a recorded closed-loop run of the default
+//! scenario at mean solar activity) and of its parts, side by side in one invocation.
+//!
+//! `cargo bench --bench dfac`; figures go to BENCHMARKS.md.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+
+use dfac::scenario::{Overrides, Scenario};
+use dfac_ipc::SensorFrame;
+use dfac_sim::config::SolarPreset;
+use dfac_sim::Plant;
+use dfac_tasks::allocation::{Allocator, Demand};
+use dfac_tasks::gains::Ml1Gains;
+use dfac_tasks::ml1::Ml1Axis;
+use dfac_tasks::Dfac;
+
+const WARM: u64 = 36_000; // one hour: past the transient
+const REC: u64 = 6_000;
+
+/// The DFAC after an hour of closed loop, and the next `REC` sensor frames it receives.
+fn recorded() -> (Dfac, Vec<SensorFrame>) {
+    let scn = Scenario::load(
+        None,
+        &Overrides {
+            solar: Some(SolarPreset::Mean),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut plant = Plant::new(&scn.plant, scn.run.seed).unwrap();
+    let mut dfac = Dfac::new(&scn.dfac_config().unwrap()).unwrap();
+    let (mut s, _) = plant.initial();
+    for _ in 0..WARM {
+        let c = dfac.step(&s);
+        s = plant.step(&c).0;
+    }
+    let start = dfac.clone();
+    let mut frames = Vec::with_capacity(REC as usize);
+    for _ in 0..REC {
+        frames.push(s);
+        let c = dfac.step(&s);
+        s = plant.step(&c).0;
+    }
+    (start, frames)
+}
+
+/// Time `iters` frames, replaying the recording from a fresh copy of the DFAC each pass.
+fn replay(start: &Dfac, frames: &[SensorFrame], iters: u64) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut left = iters;
+    while left > 0 {
+        let mut d = start.clone();
+        let n = left.min(frames.len() as u64) as usize;
+        let t0 = Instant::now();
+        for s in &frames[..n] {
+            black_box(d.step(black_box(s)));
+        }
+        total += t0.elapsed();
+        left -= n as u64;
+    }
+    total
+}
+
+fn dfac(c: &mut Criterion) {
+    let (start, frames) = recorded();
+    let mut g = c.benchmark_group("dfac");
+    g.bench_function("full frame (all laws)", |b| {
+        b.iter_custom(|n| replay(&start, &frames, n))
+    });
+
+    let cfg = Scenario::default_scenario().dfac_config().unwrap();
+    let alloc = Allocator::new(cfg.nominal.b_mta, cfg.nominal.mta_max).unwrap();
+    let demands: Vec<Demand> = (0..64)
+        .map(|k| {
+            let x = k as f64 / 64.0;
+            Demand::new(
+                2e-4 * (x - 0.5),
+                -1e-4 * x,
+                3e-5 * (0.3 - x),
+                2e-4 * x,
+                -1e-4 * (x - 0.2),
+            )
+        })
+        .collect();
+    let mut k = 0;
+    g.bench_function("MTA allocation (feasible demands)", |b| {
+        b.iter(|| {
+            k = (k + 1) % demands.len();
+            black_box(alloc.allocate(black_box(&demands[k])))
+        })
+    });
+    let big = Demand::new(5e-3, -5e-3, 1e-3, 1e-2, 1e-2);
+    g.bench_function("MTA allocation (saturating demand)", |b| {
+        b.iter(|| black_box(alloc.allocate(black_box(&big))))
+    });
+    let mut axes = [Ml1Axis::new(Ml1Gains::from_eigenvalues(&[0.0, 0.55, 0.6])); 6];
+    let mut y = 1e-7;
+    g.bench_function("ML1, six axes (measure + update)", |b| {
+        b.iter(|| {
+            y = -y;
+            for a in axes.iter_mut() {
+                let d = a.measure(Some(black_box(y)));
+                a.update(-d);
+            }
+        })
+    });
+    g.bench_function(
+        "gains from eigenvalues + closed-loop check (start-up)",
+        |b| {
+            b.iter(|| {
+                black_box(dfac_tasks::gains::Gains::new(
+                    black_box(&cfg.eigenvalues),
+                    0.1,
+                    1.0,
+                ))
+            })
+        },
+    );
+    g.finish();
+}
+
+criterion_group!(benches, dfac);
+criterion_main!(benches);
