@@ -1,6 +1,8 @@
 //! Runners: the fine model and a control law in one process, in lockstep, frame by frame,
 //! collecting telemetry for the report. The law is the DFAC (closed loop) or the open-loop law
-//! (ITA held at the orbit-mean drag, MTAs idle).
+//! (ITA held at the orbit-mean drag, MTAs idle); either runs as a task of the rate-monotonic
+//! executive on its lockstep clock (the plant's frame releases it), the same executive and
+//! tasks that `dfac timing` runs on the wall clock: there is no second task loop.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -10,6 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use serde::Serialize;
 
+use dfac_executive::{Config, CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
 use dfac_ipc::{CommandFrame, SensorFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
@@ -48,6 +51,15 @@ pub struct RunOutcome {
     pub columns: Columns,
     /// DFAC counters (closed loop).
     pub counters: Option<DfacCounters>,
+    /// The executive's timing evidence of the control task (host execution times; lockstep
+    /// releases, so release latency is zero by construction).
+    pub timing: TimingReport,
+}
+
+/// What the executive's task reads and writes at frame boundaries.
+struct Bus {
+    sensors: SensorFrame,
+    command: CommandFrame,
 }
 
 /// The DFAC's hygiene and saturation counters, for `summary.json`.
@@ -142,11 +154,30 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
         ),
     };
     let pb = progress_bar(n, opts.progress);
-    let start = Instant::now();
-    let (mut sensors, truth) = plant.initial();
+    let (sensors, truth) = plant.initial();
     hashes.telemetry(&sensors, &truth);
+    let mut bus = Bus {
+        sensors,
+        command: CommandFrame::default(),
+    };
+    let mut control = |_frame: u64, b: &mut Bus| b.command = law.step(&b.sensors);
+    let task_name = if closed { "dfac" } else { "open_loop" };
+    let table = TaskTable::<Bus, 1>::builder()
+        .task(TaskSpec::new(task_name, 1), &mut control)
+        .build()
+        .context("building the task table")?;
+    // Wall time per task only: thread CPU time costs a system call per task (~0.2 us here),
+    // which would dominate a frame of the DFAC; `dfac timing` measures it.
+    let config = Config {
+        cpu_time: CpuTime::Off,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, Lockstep::new(), config);
+    exec.start();
+    let start = Instant::now();
     for i in 0..n {
-        let cmd = law.step(&sensors);
+        exec.run_frame(&mut bus);
+        let cmd = bus.command;
         hashes.command(&cmd);
         let (s, t) = plant.step(&cmd);
         hashes.telemetry(&s, &t);
@@ -154,7 +185,7 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
         if let Some(w) = csv.as_mut() {
             w.row(&s, &cmd, &t).context("writing telemetry.csv")?;
         }
-        sensors = s;
+        bus.sensors = s;
         if i % 600 == 0 {
             pb.set_position(i);
             pb.set_message(format!("{:.2} h", t.time / 3600.0));
@@ -166,11 +197,14 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
         w.finish().context("flushing telemetry.csv")?;
     }
     let (command_hash, telemetry_hash) = hashes.finish();
+    let timing = exec.report(50);
+    drop(exec);
     let counters = match &law {
         Law::Dfac(d) => Some(DfacCounters::from(d.counters())),
         Law::Open(_) => None,
     };
     Ok(RunOutcome {
+        timing,
         counters,
         frames: n,
         sim_time_s: n as f64 * dfac_ipc::FRAME_PERIOD_S,

@@ -30,8 +30,9 @@
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
@@ -39,7 +40,7 @@ use serde::Serialize;
 
 use dfac_executive::report::Distribution;
 use dfac_executive::rt::{self, RtConfig, RtOutcome, RtReport};
-use dfac_executive::telemetry::{self, Logger};
+use dfac_executive::telemetry::{self, TelemetryRx};
 use dfac_executive::{
     Config, CpuTime, Executive, FramePeriod, Monotonic, OverrunPolicy, Task, TaskSpec, TaskTable,
     TimingReport,
@@ -403,7 +404,15 @@ struct Timed {
     latencies: Vec<u64>,
     wall_s: f64,
     events: u64,
+    records: u64,
     dma: RtOutcome,
+}
+
+/// What the logger thread writes: the executive's events, and the telemetry records with
+/// their queue (task set `dfac`).
+struct LogFiles {
+    events: PathBuf,
+    telemetry: Option<(PathBuf, Receiver<TmRecord>)>,
 }
 
 /// Writes `us` (a binary i32) to /dev/cpu_dma_latency and keeps the file open: the PM QoS
@@ -435,7 +444,7 @@ fn drive<B>(
     period: Duration,
     rt_config: &RtConfig,
     bus: &mut B,
-    event_log: &Path,
+    logs: LogFiles,
     dma_latency_us: i32,
 ) -> anyhow::Result<(Timed, RtReport)> {
     let samples = usize::try_from(frames)
@@ -451,13 +460,8 @@ fn drive<B>(
     // The logger thread is started before the real-time set-up so that it keeps the default
     // policy and affinity (threads inherit both from their creator).
     let (tx, rx) = telemetry::channel(1024);
-    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
-    let sink = lines.clone();
-    let logger = Logger::spawn(rx, move |e| {
-        if let Ok(mut l) = sink.lock() {
-            l.push(e.to_string());
-        }
-    });
+    let stop = Arc::new(AtomicBool::new(false));
+    let logger = spawn_logger(rx, logs, stop.clone())?;
     let mut latencies: Vec<u64> = Vec::with_capacity(usize::try_from(frames)? + 1);
     let (_dma_hold, dma) = hold_cpu_dma_latency(dma_latency_us);
     if let RtOutcome::Refused { reason, .. } = &dma {
@@ -478,12 +482,10 @@ fn drive<B>(
     if rt_config.fifo_priority.is_some() {
         rt::reset_policy();
     }
-    let events = logger.stop();
-    let text: String = lines
-        .lock()
-        .map(|l| l.iter().map(|s| format!("{s}\n")).collect())
-        .unwrap_or_default();
-    std::fs::write(event_log, text).with_context(|| format!("writing {}", event_log.display()))?;
+    stop.store(true, Ordering::Release);
+    let (events, records) = logger
+        .join()
+        .map_err(|_| anyhow!("logger thread panicked"))??;
     let min_releases = exec
         .evidence()
         .tasks
@@ -502,6 +504,7 @@ fn drive<B>(
             latencies,
             wall_s,
             events,
+            records,
             dma,
         },
         rt_report,
@@ -548,8 +551,6 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
             };
             let mut commands = vec![sentinel; n];
             let (tm_tx, tm_rx) = mpsc::sync_channel::<TmRecord>(TM_QUEUE);
-            let tm_path = out.join("telemetry.csv");
-            let tm_logger = spawn_tm_logger(tm_rx, tm_path.clone())?;
             let mut dfac_task = DfacTask {
                 dfac,
                 sensors: &sensors,
@@ -584,14 +585,13 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
                 period,
                 &rt_config,
                 &mut bus,
-                &events_path,
+                LogFiles {
+                    events: events_path,
+                    telemetry: Some((out.join("telemetry.csv"), tm_rx)),
+                },
                 args.cpu_dma_latency,
             )?;
-            let TelemetryTask { tx, sent, dropped } = tm_task;
-            drop(tx);
-            let logged = tm_logger
-                .join()
-                .map_err(|_| anyhow!("telemetry logger thread panicked"))??;
+            let TelemetryTask { sent, dropped, .. } = tm_task;
             let mut compared = 0;
             let mut first_mismatch = None;
             for (k, (got, want)) in commands.iter().zip(&recorded).enumerate() {
@@ -616,7 +616,7 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
             let tm = TelemetryStats {
                 records_sent: sent,
                 records_dropped: dropped,
-                records_logged: logged,
+                records_logged: timed.records,
                 executive_events: timed.events,
             };
             (timed, rt_report, Some(replay), None, tm)
@@ -651,7 +651,10 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
                 period,
                 &rt_config,
                 &mut bus,
-                &events_path,
+                LogFiles {
+                    events: events_path,
+                    telemetry: None,
+                },
                 args.cpu_dma_latency,
             )?;
             std::hint::black_box(bus);
@@ -698,22 +701,39 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn spawn_tm_logger(
-    rx: Receiver<TmRecord>,
-    path: PathBuf,
-) -> anyhow::Result<std::thread::JoinHandle<anyhow::Result<u64>>> {
-    let file =
-        std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+/// One logger thread for both queues (the executive's events and the telemetry records),
+/// polling every 10 ms so that it wakes rarely and the real-time sender never has to wake it.
+/// Returns (events, records) written.
+fn spawn_logger(
+    events: TelemetryRx,
+    files: LogFiles,
+    stop: Arc<AtomicBool>,
+) -> anyhow::Result<std::thread::JoinHandle<anyhow::Result<(u64, u64)>>> {
+    let create = |p: &Path| {
+        std::fs::File::create(p)
+            .map(std::io::BufWriter::new)
+            .with_context(|| format!("creating {}", p.display()))
+    };
+    let mut ev_w = create(&files.events)?;
+    let (mut tm_w, records) = match files.telemetry {
+        Some((p, rx)) => (Some(create(&p)?), Some(rx)),
+        None => (None, None),
+    };
     std::thread::Builder::new()
-        .name("timing-telemetry".into())
+        .name("timing-logger".into())
         .spawn(move || {
-            let mut w = std::io::BufWriter::new(file);
-            writeln!(w, "frame,sim_time_s,ita_thrust_mN,mta_total_mN,mode,health")?;
-            let mut n = 0u64;
-            // Polls (10 ms) rather than blocking, so the real-time sender never has to wake it.
+            if let Some(w) = tm_w.as_mut() {
+                writeln!(w, "frame,sim_time_s,ita_thrust_mN,mta_total_mN,mode,health")?;
+            }
+            let (mut n_ev, mut n_tm) = (0u64, 0u64);
             loop {
-                match rx.try_recv() {
-                    Ok(r) => {
+                let stopping = stop.load(Ordering::Acquire);
+                while let Some(e) = events.try_recv() {
+                    writeln!(ev_w, "{e}")?;
+                    n_ev += 1;
+                }
+                if let (Some(rx), Some(w)) = (records.as_ref(), tm_w.as_mut()) {
+                    while let Ok(r) = rx.try_recv() {
                         writeln!(
                             w,
                             "{},{:.1},{:.6},{:.6},{},{:#x}",
@@ -724,16 +744,21 @@ fn spawn_tm_logger(
                             r.mode,
                             r.health
                         )?;
-                        n += 1;
+                        n_tm += 1;
                     }
-                    Err(mpsc::TryRecvError::Empty) => std::thread::sleep(Duration::from_millis(10)),
-                    Err(mpsc::TryRecvError::Disconnected) => break,
                 }
+                if stopping {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
             }
-            w.flush()?;
-            Ok(n)
+            ev_w.flush()?;
+            if let Some(w) = tm_w.as_mut() {
+                w.flush()?;
+            }
+            Ok((n_ev, n_tm))
         })
-        .context("spawning the telemetry logger")
+        .context("spawning the logger thread")
 }
 
 // ---------------------------------------------------------------------------------------------

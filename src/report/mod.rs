@@ -169,6 +169,20 @@ pub fn write(
     out: &Path,
     mode: &'static str,
 ) -> anyhow::Result<Summary> {
+    let summary = analyse(scn, run, out, mode)?;
+    let mut md = markdown(&summary);
+    md.push_str("\n## Timing (executive, lockstep clock, host execution times)\n\n");
+    md.push_str(&crate::timing::timing_section(&run.timing));
+    std::fs::write(out.join("report.md"), md).context("writing report.md")?;
+    Ok(summary)
+}
+
+fn analyse(
+    scn: &Scenario,
+    run: &RunOutcome,
+    out: &Path,
+    mode: &'static str,
+) -> anyhow::Result<Summary> {
     // A run shorter than twice the transient keeps its second half.
     let transient_s = scn.report.transient_s.min(0.5 * run.sim_time_s);
     let skip = ((transient_s / dfac_ipc::FRAME_PERIOD_S).round() as usize)
@@ -359,6 +373,7 @@ pub fn write(
         .filter(|c| !c.pass || c.rms.is_some_and(|r| !r.2))
         .count();
     figs.files.push("report.md".into());
+    figs.files.push("timing.json".into());
     figs.files.push("summary.json".into());
     let summary = Summary {
         tool: format!("dfac {}", env!("CARGO_PKG_VERSION")),
@@ -401,7 +416,6 @@ pub fn write(
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .context("writing summary.json")?;
-    std::fs::write(out.join("report.md"), markdown(&summary)).context("writing report.md")?;
     Ok(summary)
 }
 

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Instructions per DFAC frame, deterministic (callgrind counts instructions, not time): the
+# difference between replaying 2000 and 1000 recorded frames, divided by 1000, so fixed costs
+# cancel. Usage: scripts/dfac-instructions.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind; }
+cargo build --release -q --example dfac_frames
+count() {
+  valgrind --tool=callgrind --callgrind-out-file=/tmp/dfac-callgrind.$1 --toggle-collect='*replay*' \
+    target/release/examples/dfac_frames "$1" >/dev/null 2>/tmp/dfac-callgrind.log.$1
+  grep -E '^summary:|^totals:' /tmp/dfac-callgrind.$1 | head -1 | awk '{print $2}'
+}
+a=$(count 1000)
+b=$(count 2000)
+echo "instructions: 1000 frames $a, 2000 frames $b, per frame $(( (b - a) / 1000 ))"
