@@ -107,6 +107,30 @@ fn dfac(c: &mut Criterion) {
             }
         })
     });
+    let ml3g = dfac_tasks::gains::Ml3Gains::from_eigenvalues(&cfg.eigenvalues.ml3, 1.0);
+    let mut ml3 = dfac_tasks::ml3::Ml3::new(ml3g, 0.1, 1.0);
+    let r0 = nalgebra::Vector3::new(6_628e3, 0.0, 0.0);
+    let v0 = nalgebra::Vector3::new(0.0, -900.0, 7_700.0);
+    ml3.step(0, Some((0, r0, v0))).unwrap();
+    let mut f = 0u64;
+    g.bench_function("ML3 orbit propagation, one frame (no fix)", |b| {
+        b.iter(|| {
+            f += 1;
+            black_box(ml3.step(black_box(f), None))
+        })
+    });
+    let ml2g = dfac_tasks::gains::Ml2Gains::from_eigenvalues(&cfg.eigenvalues.ml2, 0.1);
+    let mut ml2 = [dfac_tasks::ml2::Ml2Axis::new(ml2g, 0.1, 0.0); 3];
+    g.bench_function("ML2, three axes (measure + update)", |b| {
+        b.iter(|| {
+            y = -y;
+            for a in ml2.iter_mut() {
+                a.measure(Some(black_box(y)));
+                let d = a.drift();
+                a.update(-d, 0.0);
+            }
+        })
+    });
     g.bench_function(
         "gains from eigenvalues + closed-loop check (start-up)",
         |b| {
