@@ -191,6 +191,12 @@ mod cli {
             "fig2_gradiometer_linear.csv",
             "fig2_gradiometer_angular.svg",
             "fig2_gradiometer_angular.csv",
+            "fig4_a.svg",
+            "fig4_a.csv",
+            "fig5_q.svg",
+            "fig5_delta_omega.svg",
+            "fig5_omega_dot.svg",
+            "timing.json",
         ] {
             assert!(out.join(f).is_file(), "missing {f}");
         }
@@ -206,6 +212,12 @@ mod cli {
         assert!(s["real_time_factor"].as_f64().unwrap() > 1.0);
         assert_eq!(s["command_hash"].as_str().unwrap().len(), 64);
         assert!(!s["table1"].as_array().unwrap().is_empty());
+        // Every listed file exists.
+        for f in s["files"].as_array().unwrap() {
+            assert!(out.join(f.as_str().unwrap()).is_file(), "listed but missing: {f}");
+        }
+        let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("timing.json")).unwrap()).unwrap();
+        assert_eq!(t["counters"]["frames"], 12_000);
         let csv = std::fs::read_to_string(out.join("telemetry.csv")).unwrap();
         assert_eq!(csv.lines().count(), 12_001, "header + one row per frame");
         // The resolved scenario reloads to the same run.
