@@ -214,9 +214,14 @@ mod cli {
         assert!(!s["table1"].as_array().unwrap().is_empty());
         // Every listed file exists.
         for f in s["files"].as_array().unwrap() {
-            assert!(out.join(f.as_str().unwrap()).is_file(), "listed but missing: {f}");
+            assert!(
+                out.join(f.as_str().unwrap()).is_file(),
+                "listed but missing: {f}"
+            );
         }
-        let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("timing.json")).unwrap()).unwrap();
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("timing.json")).unwrap())
+                .unwrap();
         assert_eq!(t["counters"]["frames"], 12_000);
         let csv = std::fs::read_to_string(out.join("telemetry.csv")).unwrap();
         assert_eq!(csv.lines().count(), 12_001, "header + one row per frame");

@@ -416,8 +416,11 @@ fn analyse(
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .context("writing summary.json")?;
-    std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&run.timing)? + "\n")
-        .context("writing timing.json")?;
+    std::fs::write(
+        out.join("timing.json"),
+        serde_json::to_string_pretty(&run.timing)? + "\n",
+    )
+    .context("writing timing.json")?;
     Ok(summary)
 }
 
