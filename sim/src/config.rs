@@ -209,6 +209,8 @@ pub struct GpsConfig {
     pub position_sigma_m: f64,
     /// Velocity noise 1 sigma per axis, m/s.
     pub velocity_sigma_m_s: f64,
+    /// Receiver outage [start, end), s: no fix is delivered; end <= start = none.
+    pub outage_s: [f64; 2],
 }
 
 /// Two star trackers in cold redundancy (eq. 11-12).

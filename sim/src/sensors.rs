@@ -67,6 +67,7 @@ pub struct Gps {
     pending: Option<(u64, GpsFix)>,
     pos_noise: [White; 3],
     vel_noise: [White; 3],
+    outage: [f64; 2],
 }
 
 impl Gps {
@@ -90,6 +91,7 @@ impl Gps {
                     streams.gauss(&format!("gps.vel.{}", AXES[c])),
                 )
             }),
+            outage: cfg.outage_s,
         }
     }
 
@@ -105,10 +107,13 @@ impl Gps {
             };
             self.pending = Some((i + self.latency, fix));
         }
+        let t = i as f64 * FRAME_PERIOD_S;
+        let out = t >= self.outage[0] && t < self.outage[1];
         match self.pending {
             Some((due, fix)) if due == i => {
                 self.pending = None;
-                Some(fix)
+                // The noise is drawn during an outage too, so it changes no later sample.
+                (!out).then_some(fix)
             }
             _ => None,
         }
