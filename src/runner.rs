@@ -216,14 +216,14 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
     })
 }
 
-/// A default results folder: `runs/<name>-seed<seed>-<UTC yyyymmddThhmmss>`.
-pub fn default_out_dir(scn: &Scenario) -> PathBuf {
+/// The current UTC time as `yyyymmddThhmmss` (for results-folder names).
+pub fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
     let (days, sod) = ((secs / 86_400) as i64, secs % 86_400);
-    // Civil date from days since 1970 (Hinnant).
+    // Civil date from days since 1970 (Hinnant's algorithm).
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;
@@ -233,12 +233,20 @@ pub fn default_out_dir(scn: &Scenario) -> PathBuf {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    Path::new("runs").join(format!(
-        "{}-seed{}-{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
-        scn.run.name,
-        scn.run.seed,
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
         sod / 3600,
         sod / 60 % 60,
         sod % 60
+    )
+}
+
+/// A default results folder: `runs/<name>-seed<seed>-<UTC yyyymmddThhmmss>`.
+pub fn default_out_dir(scn: &Scenario) -> PathBuf {
+    Path::new("runs").join(format!(
+        "{}-seed{}-{}",
+        scn.run.name,
+        scn.run.seed,
+        utc_stamp()
     ))
 }

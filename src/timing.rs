@@ -1220,27 +1220,7 @@ fn summary(f: &TimingFile, rt: &RtReport) -> String {
 
 /// `runs/timing-<UTC yyyymmddThhmmss>`.
 pub fn default_out_dir() -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let (days, sod) = ((secs / 86_400) as i64, secs % 86_400);
-    // Civil date from days since 1970 (Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    Path::new("runs").join(format!(
-        "timing-{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
-        sod / 3600,
-        sod / 60 % 60,
-        sod % 60
-    ))
+    Path::new("runs").join(format!("timing-{}", crate::runner::utc_stamp()))
 }
 
 #[cfg(test)]
