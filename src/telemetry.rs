@@ -125,7 +125,7 @@ impl CsvWriter {
         c: &CommandFrame,
         t: &TruthFrame,
     ) -> std::io::Result<()> {
-        if t.frame % self.every != 0 {
+        if !t.frame.is_multiple_of(self.every) {
             return Ok(());
         }
         let o = &mut self.out;

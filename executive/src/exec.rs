@@ -301,7 +301,7 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
             self.consecutive_late = 0;
         }
         let every = self.config.telemetry_every;
-        if every > 0 && k % every == 0 {
+        if every > 0 && k.is_multiple_of(every) {
             let frame = Event::Frame {
                 frame: k,
                 latency_ns: latency,

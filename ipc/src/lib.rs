@@ -10,10 +10,15 @@
 //! deliver at `t_i`; the controller answers with `CommandFrame i`, held by the plant over
 //! `[t_i, t_{i+1})` (zero-order hold); the plant then produces `SensorFrame i+1` and the
 //! `TruthFrame i+1` that the controller never sees.
-#![no_std]
+//!
+//! The `transport` feature (on by default, off for `no_std` users such as `dfac-tasks`) adds
+//! the iceoryx2 publish-subscribe transport between a plant and a controller process.
+#![cfg_attr(not(feature = "transport"), no_std)]
 #![deny(missing_docs)]
 
 mod frames;
+#[cfg(feature = "transport")]
+pub mod transport;
 
 pub use frames::*;
 

@@ -364,12 +364,12 @@ impl Plant {
         let i = self.frame;
         let t0 = i as f64 * FRAME_PERIOD_S;
         // Refresh the slowly varying environment at the frame start.
-        if self.density.interval > 0 && i > 0 && i % self.density.interval == 0 {
+        if self.density.interval > 0 && i > 0 && i.is_multiple_of(self.density.interval) {
             let d = self.density_exact(t0, &self.state.r);
             self.density.push(t0, d);
             self.cost.density_calls += 1;
         }
-        if self.field.interval > 0 && i > 0 && i % self.field.interval == 0 {
+        if self.field.interval > 0 && i > 0 && i.is_multiple_of(self.field.interval) {
             let b = self.field_exact(t0, &self.state.r);
             self.field.push(t0, b);
             self.cost.field_calls += 1;

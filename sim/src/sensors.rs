@@ -99,7 +99,7 @@ impl Gps {
     /// and returns the fix whose delivery frame is `i`, if any. Latency < period, so at most
     /// one fix is in flight.
     pub fn frame(&mut self, i: u64, r: &Vector3<f64>, v: &Vector3<f64>) -> Option<GpsFix> {
-        if i % self.period == 0 {
+        if i.is_multiple_of(self.period) {
             let fix = GpsFix {
                 time: i as f64 * FRAME_PERIOD_S,
                 position: core::array::from_fn(|c| r[c] + self.pos_noise[c].sample()),

@@ -338,7 +338,11 @@ impl Welch {
 
         // Bins with a mirror image at negative frequency: all but DC and,
         // for even n, Nyquist.
-        let last_doubled = if n % 2 == 0 { n / 2 - 1 } else { n / 2 };
+        let last_doubled = if n.is_multiple_of(2) {
+            n / 2 - 1
+        } else {
+            n / 2
+        };
         let norm = self.scale / segments as f64;
         let density = self
             .accum
@@ -430,7 +434,7 @@ mod tests {
                     re += (v - mean) * wi * ph.cos();
                     im += (v - mean) * wi * ph.sin();
                 }
-                let mirrored = k != 0 && !(n % 2 == 0 && k == n / 2);
+                let mirrored = k != 0 && !(n.is_multiple_of(2) && k == n / 2);
                 let factor = if mirrored { 2.0 } else { 1.0 };
                 *o += factor * (re * re + im * im) / (fs * s2) / k_seg as f64;
             }

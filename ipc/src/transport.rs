@@ -1,0 +1,430 @@
+//! iceoryx2 transport between a plant and a controller process (publish-subscribe for the
+//! frames, an event service per direction for wake-ups).
+//!
+//! Services live under a per-run prefix, `dfac/<run>/sensors` and `dfac/<run>/commands`, so
+//! parallel runs and tests never cross-talk. Settings are chosen for lockstep, where at most
+//! one frame is in flight: no history (a late subscriber gets nothing stale), a subscriber
+//! buffer of 2, and no safe overflow (a full buffer never overwrites a frame: the publisher's
+//! back-pressure handler fails the send instead, and a send that reached no subscriber is an
+//! error too: iceoryx2 returns `Ok(0)` then, it does not fail by itself).
+//!
+//! Frame types carry explicit type names with a fingerprint of `frames.rs` (see `build.rs`),
+//! so a peer built from different frame definitions is refused when it opens the service,
+//! even where size and alignment agree.
+//!
+//! A waiting side spins for a configurable time, then blocks on the event with a deadline.
+//! When the deadline passes without a frame it asks iceoryx2's node registry whether the
+//! peer's node is alive (its liveness is a file lock, released when the process dies).
+//! iceoryx2 ports are not `Send`: a [`Side`] lives on the thread that created it.
+
+use core::fmt::Debug;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use iceoryx2::service::port_factory::PortFactory as _;
+
+use crate::{CommandFrame, SensorFrame, TruthFrame};
+
+type Srv = ipc::Service;
+
+// SAFETY: the frames are repr(C), Copy, made of u64/u32/f64 only, without pointers or padding
+// (sizes asserted in frames.rs), so their bytes are valid in any process that maps them.
+unsafe impl ZeroCopySend for SensorFrame {
+    unsafe fn type_name() -> &'static str {
+        concat!("dfac::SensorFrame/v1#", env!("DFAC_FRAMES_FP"))
+    }
+}
+// SAFETY: as for SensorFrame.
+unsafe impl ZeroCopySend for CommandFrame {
+    unsafe fn type_name() -> &'static str {
+        concat!("dfac::CommandFrame/v1#", env!("DFAC_FRAMES_FP"))
+    }
+}
+// SAFETY: as for SensorFrame.
+unsafe impl ZeroCopySend for TruthFrame {
+    unsafe fn type_name() -> &'static str {
+        concat!("dfac::TruthFrame/v1#", env!("DFAC_FRAMES_FP"))
+    }
+}
+
+/// What can go wrong on the link. Every variant names the service or peer concerned.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TransportError {
+    /// A node or service name was refused (too long or bad characters).
+    #[error("iceoryx2 name {name:?}: {reason}")]
+    Name {
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Creating the node, a service or a port failed; for a peer built from different frame
+    /// definitions this says `IncompatibleTypes`.
+    #[error("iceoryx2 {what} {name:?}: {reason}")]
+    Setup {
+        /// Node, service or port.
+        what: &'static str,
+        /// Its name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// The peer did not connect in time.
+    #[error("peer {peer:?} did not connect within {waited:?}")]
+    Connect {
+        /// The peer's node name.
+        peer: String,
+        /// How long we waited.
+        waited: Duration,
+    },
+    /// A frame could not be delivered.
+    #[error("send on {service:?} failed: {reason}")]
+    Send {
+        /// The service.
+        service: String,
+        /// Why.
+        reason: String,
+    },
+    /// The peer process is gone.
+    #[error("peer {peer:?} is gone: {reason}")]
+    PeerGone {
+        /// The peer's node name.
+        peer: String,
+        /// Dead (crashed) or not found (exited).
+        reason: String,
+    },
+    /// No frame within the deadline, and the peer is still alive.
+    #[error("no frame from {peer:?} within {after:?} (peer alive)")]
+    Timeout {
+        /// The peer's node name.
+        peer: String,
+        /// The deadline.
+        after: Duration,
+    },
+    /// Receiving failed inside iceoryx2.
+    #[error("receive on {service:?} failed: {reason}")]
+    Receive {
+        /// The service.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+}
+
+/// How a receiving side waits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Wait {
+    /// Busy-poll this long before blocking (0 = block at once).
+    pub spin: Duration,
+    /// Block at most this long before checking the peer's liveness.
+    pub deadline: Duration,
+}
+
+/// Which process this is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// Publishes sensors, receives commands.
+    Plant,
+    /// Publishes commands, receives sensors.
+    Controller,
+}
+
+fn config() -> &'static Config {
+    // Explicit defaults: no search for an iceoryx2.toml; every process sees the same values.
+    static C: OnceLock<Config> = OnceLock::new();
+    C.get_or_init(Config::default)
+}
+
+fn setup<'a>(what: &'static str, name: &'a str) -> impl FnOnce(String) -> TransportError + 'a {
+    move |reason| TransportError::Setup {
+        what,
+        name: name.to_string(),
+        reason,
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| TransportError::Name {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    })
+}
+
+/// One end of the link: publishes `Out`, receives `In`.
+pub struct Side<Out, In>
+where
+    Out: Debug + ZeroCopySend + Copy + 'static,
+    In: Debug + ZeroCopySend + Copy + 'static,
+{
+    node: Node<Srv>,
+    out_service: PortFactory<Srv, Out, ()>,
+    in_service: PortFactory<Srv, In, ()>,
+    publisher: Publisher<Srv, Out, ()>,
+    subscriber: Subscriber<Srv, In, ()>,
+    notifier: Notifier<Srv>,
+    listener: Listener<Srv>,
+    out_name: String,
+    in_name: String,
+    peer: String,
+}
+
+/// The plant's end.
+pub type PlantSide = Side<SensorFrame, CommandFrame>;
+/// The controller's end.
+pub type ControllerSide = Side<CommandFrame, SensorFrame>;
+
+impl PlantSide {
+    /// Open the plant's end of run `run`.
+    pub fn plant(run: &str) -> Result<Self, TransportError> {
+        Side::open(run, Role::Plant)
+    }
+}
+
+impl ControllerSide {
+    /// Open the controller's end of run `run`.
+    pub fn controller(run: &str) -> Result<Self, TransportError> {
+        Side::open(run, Role::Controller)
+    }
+}
+
+impl<Out, In> Side<Out, In>
+where
+    Out: Debug + ZeroCopySend + Copy + 'static,
+    In: Debug + ZeroCopySend + Copy + 'static,
+{
+    fn open(run: &str, role: Role) -> Result<Self, TransportError> {
+        let (me, peer, out_dir, in_dir) = match role {
+            Role::Plant => ("plant", "controller", "sensors", "commands"),
+            Role::Controller => ("controller", "plant", "commands", "sensors"),
+        };
+        let node_name = format!("dfac/{run}/{me}");
+        let node = NodeBuilder::new()
+            .config(config())
+            .name(
+                &NodeName::new(&node_name).map_err(|e| TransportError::Name {
+                    name: node_name.clone(),
+                    reason: format!("{e:?}"),
+                })?,
+            )
+            .create::<Srv>()
+            .map_err(|e| setup("node", &node_name)(format!("{e:?}")))?;
+        // Leftovers of crashed runs (any run: iceoryx2 cleans every dead node it can see).
+        let _ = node.try_cleanup_dead_nodes();
+        let out_name = format!("dfac/{run}/{out_dir}");
+        let in_name = format!("dfac/{run}/{in_dir}");
+        let out_service = Self::pubsub::<Out>(&node, &out_name)?;
+        let in_service = Self::pubsub::<In>(&node, &in_name)?;
+        let out_events = Self::events(&node, &out_name)?;
+        let in_events = Self::events(&node, &in_name)?;
+        let publisher = out_service
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            // Lockstep never fills a buffer of 2: if it happens the protocol is broken, so fail
+            // the send after a bounded wait rather than block or drop silently.
+            .set_backpressure_handler(|i: &BackpressureInfo| {
+                if i.elapsed_time > Duration::from_millis(100) {
+                    BackpressureAction::DiscardDataAndFail
+                } else {
+                    BackpressureAction::Retry
+                }
+            })
+            .create()
+            .map_err(|e| setup("publisher", &out_name)(format!("{e:?}")))?;
+        let subscriber = in_service
+            .subscriber_builder()
+            .buffer_size(2)
+            .create()
+            .map_err(|e| setup("subscriber", &in_name)(format!("{e:?}")))?;
+        let notifier = out_events
+            .notifier_builder()
+            .create()
+            .map_err(|e| setup("notifier", &out_name)(format!("{e:?}")))?;
+        let listener = in_events
+            .listener_builder()
+            .create()
+            .map_err(|e| setup("listener", &in_name)(format!("{e:?}")))?;
+        Ok(Self {
+            node,
+            out_service,
+            in_service,
+            publisher,
+            subscriber,
+            notifier,
+            listener,
+            out_name,
+            in_name,
+            peer: format!("dfac/{run}/{peer}"),
+        })
+    }
+
+    fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+        node: &Node<Srv>,
+        name: &str,
+    ) -> Result<PortFactory<Srv, T, ()>, TransportError> {
+        node.service_builder(&service_name(name)?)
+            .publish_subscribe::<T>()
+            .history_size(0)
+            .subscriber_max_buffer_size(2)
+            .enable_safe_overflow(false)
+            .subscriber_max_borrowed_samples(1)
+            .max_publishers(1)
+            .max_subscribers(2)
+            .max_nodes(3)
+            .open_or_create()
+            .map_err(|e| setup("service", name)(format!("{e:?}")))
+    }
+
+    fn events(
+        node: &Node<Srv>,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Srv>, TransportError> {
+        node.service_builder(&service_name(name)?)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(1)
+            .max_nodes(3)
+            .open_or_create()
+            .map_err(|e| setup("event service", name)(format!("{e:?}")))
+    }
+
+    /// The peer's node name.
+    pub fn peer(&self) -> &str {
+        &self.peer
+    }
+
+    /// Wait until the peer's ports are connected (both directions), at most `timeout`.
+    pub fn connect(&self, timeout: Duration) -> Result<(), TransportError> {
+        let start = Instant::now();
+        loop {
+            let ok = self.out_service.dynamic_config().number_of_subscribers() > 0
+                && self.in_service.dynamic_config().number_of_publishers() > 0;
+            if ok {
+                let _ = self.publisher.update_connections();
+                let _ = self.subscriber.update_connections();
+                return Ok(());
+            }
+            if start.elapsed() > timeout {
+                return Err(TransportError::Connect {
+                    peer: self.peer.clone(),
+                    waited: timeout,
+                });
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Publish one frame and wake the peer. A frame that reached no subscriber is an error.
+    pub fn send(&self, frame: &Out) -> Result<(), TransportError> {
+        let err = |reason: String| TransportError::Send {
+            service: self.out_name.clone(),
+            reason,
+        };
+        match self.publisher.send_copy(*frame) {
+            Ok(0) => Err(err(
+                "reached no subscriber (peer not connected or gone)".into()
+            )),
+            Ok(_) => {
+                self.notifier
+                    .notify()
+                    .map_err(|e| err(format!("notify: {e:?}")))?;
+                Ok(())
+            }
+            Err(e) => Err(err(format!("{e:?}"))),
+        }
+    }
+
+    fn try_receive(&self) -> Result<Option<In>, TransportError> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => Ok(Some(*s.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(TransportError::Receive {
+                service: self.in_name.clone(),
+                reason: format!("{e:?}"),
+            }),
+        }
+    }
+
+    /// The next frame from the peer: spin, then block on its event; when a deadline passes
+    /// with nothing, a dead or vanished peer is an error, a live one is waited for until
+    /// `give_up` (then [`TransportError::Timeout`]).
+    pub fn receive(&self, wait: &Wait, give_up: Duration) -> Result<In, TransportError> {
+        if let Some(f) = self.try_receive()? {
+            return Ok(f);
+        }
+        let start = Instant::now();
+        while start.elapsed() < wait.spin {
+            core::hint::spin_loop();
+            if let Some(f) = self.try_receive()? {
+                return Ok(f);
+            }
+        }
+        loop {
+            let mut woke = false;
+            self.listener
+                .timed_wait(|_| woke = true, wait.deadline)
+                .map_err(|e| TransportError::Receive {
+                    service: self.in_name.clone(),
+                    reason: format!("{e:?}"),
+                })?;
+            if let Some(f) = self.try_receive()? {
+                return Ok(f);
+            }
+            if !woke {
+                self.check_peer()?;
+                if start.elapsed() >= give_up {
+                    return Err(TransportError::Timeout {
+                        peer: self.peer.clone(),
+                        after: give_up,
+                    });
+                }
+            }
+        }
+    }
+
+    /// Err if the peer's node is dead or no longer registered.
+    pub fn check_peer(&self) -> Result<(), TransportError> {
+        let mut state = None;
+        let _ = Node::<Srv>::list(config(), |s| {
+            let (name, st) = match &s {
+                NodeState::Alive(v) => (
+                    v.details().as_ref().map(|d| d.name().as_str().to_string()),
+                    "alive",
+                ),
+                NodeState::Dead(v) => (
+                    v.details().as_ref().map(|d| d.name().as_str().to_string()),
+                    "dead",
+                ),
+                _ => (None, ""),
+            };
+            if name.as_deref() == Some(self.peer.as_str()) {
+                state = Some(st);
+            }
+            CallbackProgression::Continue
+        });
+        match state {
+            Some("alive") => Ok(()),
+            Some(_) => {
+                let _ = self.node.try_cleanup_dead_nodes();
+                Err(TransportError::PeerGone {
+                    peer: self.peer.clone(),
+                    reason: "its process died (node dead; resources cleaned)".into(),
+                })
+            }
+            None => Err(TransportError::PeerGone {
+                peer: self.peer.clone(),
+                reason: "its node is no longer registered (process exited)".into(),
+            }),
+        }
+    }
+}

@@ -1,0 +1,127 @@
+//! The iceoryx2 transport between two threads (each owns its ports, as two processes would):
+//! lockstep exchange, refusal of a peer built from other frame definitions, a vanished peer.
+
+use std::time::Duration;
+
+use dfac_ipc::transport::{ControllerSide, PlantSide, TransportError, Wait};
+use dfac_ipc::{CommandFrame, SensorFrame};
+
+fn run_id(name: &str) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    format!("test-{}-{name}-{nanos}", std::process::id())
+}
+
+const WAIT: Wait = Wait {
+    spin: Duration::from_micros(20),
+    deadline: Duration::from_millis(50),
+};
+
+#[test]
+fn lockstep_exchange_is_exact_and_in_order() {
+    let run = run_id("lockstep");
+    let r2 = run.clone();
+    let controller = std::thread::spawn(move || {
+        let c = ControllerSide::controller(&r2).unwrap();
+        c.connect(Duration::from_secs(10)).unwrap();
+        for i in 0..2000u64 {
+            let s = c.receive(&WAIT, Duration::from_secs(10)).unwrap();
+            assert_eq!(s.frame, i, "controller saw a gap or repeat");
+            let cmd = CommandFrame {
+                frame: s.frame,
+                time: s.time,
+                ita_thrust: s.grad_linear[0] * 2.0,
+                ..Default::default()
+            };
+            c.send(&cmd).unwrap();
+        }
+    });
+    let p = PlantSide::plant(&run).unwrap();
+    p.connect(Duration::from_secs(10)).unwrap();
+    for i in 0..2000u64 {
+        let s = SensorFrame {
+            frame: i,
+            time: i as f64 * 0.1,
+            grad_linear: [i as f64 * 1e-9, 0.0, 0.0],
+            ..Default::default()
+        };
+        p.send(&s).unwrap();
+        let c = p.receive(&WAIT, Duration::from_secs(10)).unwrap();
+        // Bit-exact payload through shared memory.
+        assert_eq!(
+            (c.frame, c.ita_thrust.to_bits()),
+            (i, (i as f64 * 2e-9).to_bits())
+        );
+    }
+    controller.join().unwrap();
+}
+
+/// Same size and alignment as SensorFrame but another type name, as a peer built from
+/// different frame definitions would have (the real name carries a hash of frames.rs).
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+struct OtherSensorFrame([u64; 20]);
+
+// SAFETY: plain u64 array, no pointers.
+unsafe impl iceoryx2::prelude::ZeroCopySend for OtherSensorFrame {
+    unsafe fn type_name() -> &'static str {
+        "dfac::SensorFrame/v1#0000000000000000"
+    }
+}
+
+#[test]
+fn peer_with_other_frame_definitions_is_refused() {
+    assert_eq!(
+        core::mem::size_of::<OtherSensorFrame>(),
+        core::mem::size_of::<SensorFrame>()
+    );
+    let run = run_id("mismatch");
+    let _plant = PlantSide::plant(&run).unwrap();
+    let node = iceoryx2::prelude::NodeBuilder::new()
+        .create::<iceoryx2::prelude::ipc::Service>()
+        .unwrap();
+    let name = iceoryx2::prelude::ServiceName::new(&format!("dfac/{run}/sensors")).unwrap();
+    let r = node
+        .service_builder(&name)
+        .publish_subscribe::<OtherSensorFrame>()
+        .history_size(0)
+        .subscriber_max_buffer_size(2)
+        .enable_safe_overflow(false)
+        .open();
+    let msg = format!("{:?}", r.expect_err("must be refused"));
+    assert!(msg.contains("IncompatibleTypes"), "{msg}");
+}
+
+#[test]
+fn vanished_peer_is_reported_not_waited_for() {
+    let run = run_id("vanish");
+    let r2 = run.clone();
+    let controller = std::thread::spawn(move || {
+        let c = ControllerSide::controller(&r2).unwrap();
+        c.connect(Duration::from_secs(10)).unwrap();
+        let s = c.receive(&WAIT, Duration::from_secs(10)).unwrap();
+        c.send(&CommandFrame {
+            frame: s.frame,
+            ..Default::default()
+        })
+        .unwrap();
+        // Leaves: its node is dropped and deregistered.
+    });
+    let p = PlantSide::plant(&run).unwrap();
+    p.connect(Duration::from_secs(10)).unwrap();
+    p.send(&SensorFrame::default()).unwrap();
+    p.receive(&WAIT, Duration::from_secs(10)).unwrap();
+    controller.join().unwrap();
+    let t0 = std::time::Instant::now();
+    let e = p.receive(&WAIT, Duration::from_secs(10)).unwrap_err();
+    assert!(matches!(e, TransportError::PeerGone { .. }), "{e}");
+    // One deadline (50 ms) plus the registry check, far below the 10 s give-up.
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        t0.elapsed()
+    );
+    assert!(e.to_string().contains("controller"), "{e}");
+}
