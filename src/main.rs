@@ -1,7 +1,8 @@
 //! The `dfac` command: parse the CLI, load the scenario, run, report, map errors to exit codes.
 //!
 //! Exit codes: 0 success; 1 the run completed but a required TABLE 1 cell failed (closed loop);
-//! 2 bad input (scenario, flags); 3 a run-time failure (I/O, model).
+//! 2 bad input (scenario, flags); 3 a run-time failure (I/O, model); 4 a PIL peer failure
+//! (the other process died, refused the connection or broke the lockstep).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,8 +10,11 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 
+use std::time::Duration;
+
 use dfac::runner::{self, RunOptions};
 use dfac::scenario::{Overrides, Scenario, DEFAULT_TOML};
+use dfac_ipc::transport::Wait;
 use dfac_sim::config::SolarPreset;
 
 #[derive(Parser)]
@@ -70,6 +74,54 @@ enum Command {
     /// Run the flight software on the rate-monotonic executive with the wall clock and write
     /// timing evidence (release latency, execution times, pWCET, schedulability).
     Timing(dfac::timing::TimingArgs),
+    /// The plant process of a lockstep processor-in-the-loop run (started by `dfac pil`).
+    Plant {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Run identifier shared with the controller (iceoryx2 service prefix).
+        #[arg(long)]
+        run_id: String,
+        /// Busy-poll this long before blocking on the peer's event, microseconds.
+        #[arg(long, default_value_t = 0)]
+        spin_us: u64,
+        /// Results folder.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Write every N-th frame to telemetry.csv; 0 writes none.
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        telemetry_every: u64,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// The controller process of a lockstep processor-in-the-loop run (started by `dfac pil`).
+    Controller {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Run identifier shared with the plant.
+        #[arg(long)]
+        run_id: String,
+        /// Busy-poll this long before blocking on the peer's event, microseconds.
+        #[arg(long, default_value_t = 0)]
+        spin_us: u64,
+        /// Folder for controller.json.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Processor-in-the-loop, lockstep: plant and controller as two processes over iceoryx2.
+    Pil {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Busy-poll this long before blocking on the peer's event, microseconds.
+        #[arg(long, default_value_t = 0)]
+        spin_us: u64,
+        /// Results folder.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Print or check scenarios.
     Scenario {
         /// Write the embedded default scenario to stdout.
@@ -143,57 +195,208 @@ fn run(cli: Cli) -> Result<(), Failure> {
             quiet,
         } => {
             let scn = load(&scenario)?;
-            let out_dir = out.unwrap_or_else(|| runner::default_out_dir(&scn));
-            let io = |e: anyhow::Error| Failure(3, e);
-            std::fs::create_dir_all(&out_dir)
-                .with_context(|| format!("creating results folder {}", out_dir.display()))
-                .map_err(io)?;
-            std::fs::write(out_dir.join("scenario.toml"), scn.to_toml())
-                .context("writing scenario.toml")
-                .map_err(io)?;
-            let opts = RunOptions {
-                out_dir: out_dir.clone(),
+            let mode = if open_loop { Mode::Open } else { Mode::Closed };
+            simulate(&scn, out, telemetry_every, quiet, mode)
+        }
+        Command::Plant {
+            scenario,
+            run_id,
+            spin_us,
+            out,
+            telemetry_every,
+            quiet,
+        } => {
+            let scn = load(&scenario)?;
+            simulate(
+                &scn,
+                out,
                 telemetry_every,
-                progress: !quiet,
-            };
-            let (outcome, mode) = if open_loop {
-                (runner::open_loop(&scn, &opts).map_err(io)?, "open_loop")
-            } else {
-                (runner::closed_loop(&scn, &opts).map_err(io)?, "closed_loop")
-            };
-            let summary = dfac::report::write(&scn, &outcome, &out_dir, mode).map_err(io)?;
+                quiet,
+                Mode::Remote(run_id, wait(spin_us)),
+            )
+        }
+        Command::Controller {
+            scenario,
+            run_id,
+            spin_us,
+            out,
+        } => {
+            let scn = load(&scenario)?;
+            let r =
+                runner::pil_controller(&scn, &run_id, wait(spin_us)).map_err(|e| Failure(4, e))?;
             println!(
-                "dfac run ({mode}): {} ({} frames, {:.1} h simulated) in {:.2} s wall, x{:.0} real time",
-                summary.scenario,
-                summary.frames,
-                summary.sim_time_s / 3600.0,
-                summary.wall_time_s,
-                summary.real_time_factor
+                "dfac controller: {} frames answered, command hash {}",
+                r.frames, r.command_hash
             );
-            println!(
-                "  along-track drag {:.2} mN mean ({:.2}..{:.2}); Welch nperseg {} x {} segments",
-                summary.drag.mean_mn,
-                summary.drag.min_mn,
-                summary.drag.max_mn,
-                summary.welch.nperseg,
-                summary.welch.segments
-            );
-            println!("  command hash {}", summary.command_hash);
-            if mode == "closed_loop" {
-                print!("{}", dfac::report::terminal_table(&summary));
-            }
-            println!("  results in {}", out_dir.display());
-            if mode == "closed_loop" && !summary.table1_pass {
-                return Err(Failure(
-                    1,
-                    anyhow::anyhow!(
-                        "TABLE 1 not met: {} failing cells (see report.md)",
-                        summary.table1_failures
-                    ),
-                ));
+            if let Some(dir) = out {
+                let io = |e: anyhow::Error| Failure(3, e);
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("creating {}", dir.display()))
+                    .map_err(io)?;
+                let json = serde_json::json!({ "frames": r.frames, "command_hash": r.command_hash, "dfac_counters": r.counters, "timing": r.timing });
+                std::fs::write(
+                    dir.join("controller.json"),
+                    serde_json::to_string_pretty(&json).unwrap_or_default() + "\n",
+                )
+                .context("writing controller.json")
+                .map_err(io)?;
             }
             Ok(())
         }
+        Command::Pil {
+            scenario,
+            spin_us,
+            out,
+            quiet,
+        } => pil(&scenario, spin_us, out, quiet),
+    }
+}
+
+/// Spin budget to a wait policy: block with a 50 ms deadline between liveness checks.
+fn wait(spin_us: u64) -> Wait {
+    Wait {
+        spin: Duration::from_micros(spin_us),
+        deadline: Duration::from_millis(50),
+    }
+}
+
+enum Mode {
+    Open,
+    Closed,
+    Remote(String, Wait),
+}
+
+/// Run the plant with a law in this process (or answered by a controller process), write the
+/// results folder, print the summary; exit 1 when TABLE 1 is not met in closed loop.
+fn simulate(
+    scn: &Scenario,
+    out: Option<PathBuf>,
+    telemetry_every: u64,
+    quiet: bool,
+    mode: Mode,
+) -> Result<(), Failure> {
+    let out_dir = out.unwrap_or_else(|| runner::default_out_dir(scn));
+    let io = |e: anyhow::Error| Failure(3, e);
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("creating results folder {}", out_dir.display()))
+        .map_err(io)?;
+    std::fs::write(out_dir.join("scenario.toml"), scn.to_toml())
+        .context("writing scenario.toml")
+        .map_err(io)?;
+    let opts = RunOptions {
+        out_dir: out_dir.clone(),
+        telemetry_every,
+        progress: !quiet,
+    };
+    let (outcome, mode) = match mode {
+        Mode::Open => (runner::open_loop(scn, &opts).map_err(io)?, "open_loop"),
+        Mode::Closed => (runner::closed_loop(scn, &opts).map_err(io)?, "closed_loop"),
+        Mode::Remote(run_id, w) => (
+            runner::pil_plant(scn, &opts, &run_id, w).map_err(|e| Failure(4, e))?,
+            "pil_lockstep",
+        ),
+    };
+    let summary = dfac::report::write(scn, &outcome, &out_dir, mode).map_err(io)?;
+    println!(
+        "dfac ({mode}): {} ({} frames, {:.1} h simulated) in {:.2} s wall, x{:.0} real time",
+        summary.scenario,
+        summary.frames,
+        summary.sim_time_s / 3600.0,
+        summary.wall_time_s,
+        summary.real_time_factor
+    );
+    println!(
+        "  along-track drag {:.2} mN mean ({:.2}..{:.2}); Welch nperseg {} x {} segments",
+        summary.drag.mean_mn,
+        summary.drag.min_mn,
+        summary.drag.max_mn,
+        summary.welch.nperseg,
+        summary.welch.segments
+    );
+    println!("  command hash {}", summary.command_hash);
+    let closed = mode != "open_loop";
+    if closed {
+        print!("{}", dfac::report::terminal_table(&summary));
+    }
+    println!("  results in {}", out_dir.display());
+    if closed && !summary.table1_pass {
+        return Err(Failure(
+            1,
+            anyhow::anyhow!(
+                "TABLE 1 not met: {} failing cells (see report.md)",
+                summary.table1_failures
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `dfac pil`: start a controller and a plant process on a fresh run id, stream their output,
+/// reap both; the plant writes the results folder, the controller its `controller.json` in it.
+fn pil(
+    scenario: &ScenarioArgs,
+    spin_us: u64,
+    out: Option<PathBuf>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    let scn = load(scenario)?;
+    let out_dir = out.unwrap_or_else(|| runner::default_out_dir(&scn));
+    let exe = std::env::current_exe()
+        .context("locating the dfac executable")
+        .map_err(|e| Failure(3, e))?;
+    let run_id = format!("{}-{}", std::process::id(), dfac::runner::utc_stamp());
+    let mut common: Vec<String> = Vec::new();
+    if let Some(f) = &scenario.scenario {
+        common.extend(["--scenario".into(), f.display().to_string()]);
+    }
+    if let Some(d) = scenario.duration {
+        common.extend(["--duration".into(), d.to_string()]);
+    }
+    if let Some(s) = scenario.seed {
+        common.extend(["--seed".into(), s.to_string()]);
+    }
+    if let Some(s) = scenario.solar {
+        common.extend([
+            "--solar".into(),
+            s.to_possible_value()
+                .map(|v| v.get_name().to_string())
+                .unwrap_or_default(),
+        ]);
+    }
+    let spawn = |role: &str, extra: &[String]| {
+        std::process::Command::new(&exe)
+            .arg(role)
+            .args(["--run-id", &run_id, "--spin-us", &spin_us.to_string()])
+            .args(&common)
+            .args(extra)
+            .spawn()
+            .with_context(|| format!("starting the {role} process"))
+            .map_err(|e| Failure(3, e))
+    };
+    let mut controller = spawn(
+        "controller",
+        &["--out".into(), out_dir.display().to_string()],
+    )?;
+    let mut plant_args = vec!["--out".into(), out_dir.display().to_string()];
+    if quiet {
+        plant_args.push("--quiet".into());
+    }
+    let mut plant = spawn("plant", &plant_args)?;
+    let p = plant
+        .wait()
+        .context("waiting for the plant")
+        .map_err(|e| Failure(3, e))?;
+    let c = controller
+        .wait()
+        .context("waiting for the controller")
+        .map_err(|e| Failure(3, e))?;
+    match (p.code(), c.code()) {
+        (Some(0), Some(0)) => Ok(()),
+        (Some(1), Some(0)) => Err(Failure(1, anyhow::anyhow!("TABLE 1 not met (see report.md)"))),
+        (pc, cc) => Err(Failure(
+            4,
+            anyhow::anyhow!("PIL processes ended with plant {pc:?}, controller {cc:?} (see their messages above)"),
+        )),
     }
 }
 

@@ -5,7 +5,7 @@
 //! tasks that `dfac timing` runs on the wall clock: there is no second task loop.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use dfac_executive::{Config, CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
+use dfac_ipc::transport::{ControllerSide, PlantSide, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
@@ -60,6 +61,7 @@ pub struct RunOutcome {
 struct Bus {
     sensors: SensorFrame,
     command: CommandFrame,
+    error: Option<anyhow::Error>,
 }
 
 /// The DFAC's hygiene and saturation counters, for `summary.json`.
@@ -99,14 +101,30 @@ pub enum Law {
     Open(OpenLoop),
     /// The DFAC (boxed: it carries the estimator histories).
     Dfac(Box<Dfac>),
+    /// The DFAC in another process (processor-in-the-loop), reached over iceoryx2.
+    Remote(Box<PlantSide>, Wait),
 }
 
+/// How long a lockstep side waits for a live peer before giving up.
+pub const GIVE_UP: Duration = Duration::from_secs(30);
+
 impl Law {
-    fn step(&mut self, s: &SensorFrame) -> CommandFrame {
-        match self {
+    fn step(&mut self, s: &SensorFrame) -> anyhow::Result<CommandFrame> {
+        Ok(match self {
             Law::Open(l) => l.step(s),
             Law::Dfac(d) => d.step(s),
-        }
+            Law::Remote(side, wait) => {
+                side.send(s)?;
+                let c = side.receive(wait, GIVE_UP)?;
+                anyhow::ensure!(
+                    c.frame == s.frame,
+                    "command frame {} answers sensor frame {} (gap or repeat)",
+                    c.frame,
+                    s.frame
+                );
+                c
+            }
+        })
     }
 }
 
@@ -125,22 +143,47 @@ fn progress_bar(frames: u64, enabled: bool) -> ProgressBar {
 
 /// Run the scenario open loop, writing telemetry into `opts.out_dir`.
 pub fn open_loop(scn: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
-    run(scn, opts, false)
+    run(scn, opts, Mode::Open)
 }
 
 /// Run the scenario closed loop with the DFAC.
 pub fn closed_loop(scn: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
-    run(scn, opts, true)
+    run(scn, opts, Mode::Closed)
 }
 
-fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOutcome> {
+/// The plant process of a lockstep processor-in-the-loop run: the DFAC answers from the
+/// controller process of run `run_id`.
+pub fn pil_plant(
+    scn: &Scenario,
+    opts: &RunOptions,
+    run_id: &str,
+    wait: Wait,
+) -> anyhow::Result<RunOutcome> {
+    run(scn, opts, Mode::Remote(run_id, wait))
+}
+
+enum Mode<'a> {
+    Open,
+    Closed,
+    Remote(&'a str, Wait),
+}
+
+fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutcome> {
     let mut plant = Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
     let ita_thrust_n = plant.orbit_mean_drag();
-    let mut law = if closed {
-        let cfg = scn.dfac_config().context("configuring the DFAC")?;
-        Law::Dfac(Box::new(Dfac::new(&cfg).context("building the DFAC")?))
-    } else {
-        Law::Open(OpenLoop::new(ita_thrust_n))
+    let closed = !matches!(mode, Mode::Open);
+    let mut law = match mode {
+        Mode::Closed => {
+            let cfg = scn.dfac_config().context("configuring the DFAC")?;
+            Law::Dfac(Box::new(Dfac::new(&cfg).context("building the DFAC")?))
+        }
+        Mode::Open => Law::Open(OpenLoop::new(ita_thrust_n)),
+        Mode::Remote(run_id, wait) => {
+            let side = PlantSide::plant(run_id).context("opening the plant's iceoryx2 services")?;
+            side.connect(GIVE_UP)
+                .context("waiting for the controller process")?;
+            Law::Remote(Box::new(side), wait)
+        }
     };
     let n = scn.frames();
     let mut columns = Columns::with_capacity(n as usize);
@@ -159,8 +202,12 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
     let mut bus = Bus {
         sensors,
         command: CommandFrame::default(),
+        error: None,
     };
-    let mut control = |_frame: u64, b: &mut Bus| b.command = law.step(&b.sensors);
+    let mut control = |_frame: u64, b: &mut Bus| match law.step(&b.sensors) {
+        Ok(c) => b.command = c,
+        Err(e) => b.error = Some(e),
+    };
     let task_name = if closed { "dfac" } else { "open_loop" };
     let table = TaskTable::<Bus, 1>::builder()
         .task(TaskSpec::new(task_name, 1), &mut control)
@@ -177,6 +224,10 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
     let start = Instant::now();
     for i in 0..n {
         exec.run_frame(&mut bus);
+        if let Some(e) = bus.error.take() {
+            pb.finish_and_clear();
+            return Err(e.context(format!("frame {i}")));
+        }
         let cmd = bus.command;
         hashes.command(&cmd);
         let (s, t) = plant.step(&cmd);
@@ -201,7 +252,7 @@ fn run(scn: &Scenario, opts: &RunOptions, closed: bool) -> anyhow::Result<RunOut
     drop(exec);
     let counters = match &law {
         Law::Dfac(d) => Some(DfacCounters::from(d.counters())),
-        Law::Open(_) => None,
+        Law::Open(_) | Law::Remote(..) => None,
     };
     Ok(RunOutcome {
         timing,
@@ -249,4 +300,74 @@ pub fn default_out_dir(scn: &Scenario) -> PathBuf {
         scn.run.seed,
         utc_stamp()
     ))
+}
+
+/// What the controller process of a lockstep PIL run did.
+#[derive(Debug)]
+pub struct ControllerOutcome {
+    /// Frames answered.
+    pub frames: u64,
+    /// SHA-256 of the command stream it sent.
+    pub command_hash: String,
+    /// Its executive's timing evidence.
+    pub timing: TimingReport,
+    /// DFAC counters.
+    pub counters: DfacCounters,
+}
+
+/// The controller process of a lockstep PIL run `run_id`: the DFAC on the executive (lockstep
+/// clock, released by each sensor frame), answering `scn.frames()` frames.
+pub fn pil_controller(
+    scn: &Scenario,
+    run_id: &str,
+    wait: Wait,
+) -> anyhow::Result<ControllerOutcome> {
+    let cfg = scn.dfac_config().context("configuring the DFAC")?;
+    let mut dfac = Dfac::new(&cfg).context("building the DFAC")?;
+    let side =
+        ControllerSide::controller(run_id).context("opening the controller's iceoryx2 services")?;
+    side.connect(GIVE_UP)
+        .context("waiting for the plant process")?;
+    let mut bus = Bus {
+        sensors: SensorFrame::default(),
+        command: CommandFrame::default(),
+        error: None,
+    };
+    let mut task = |_frame: u64, b: &mut Bus| b.command = dfac.step(&b.sensors);
+    let table = TaskTable::<Bus, 1>::builder()
+        .task(TaskSpec::new("dfac", 1), &mut task)
+        .build()
+        .context("building the task table")?;
+    let config = Config {
+        cpu_time: CpuTime::Off,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, Lockstep::new(), config);
+    exec.start();
+    let mut hashes = Hashes::default();
+    let n = scn.frames();
+    for i in 0..n {
+        let s = side
+            .receive(&wait, GIVE_UP)
+            .with_context(|| format!("waiting for sensor frame {i}"))?;
+        anyhow::ensure!(
+            s.frame == i,
+            "sensor frame {} received where {i} was due (gap or repeat)",
+            s.frame
+        );
+        bus.sensors = s;
+        exec.run_frame(&mut bus);
+        hashes.command(&bus.command);
+        side.send(&bus.command)
+            .with_context(|| format!("sending command frame {i}"))?;
+    }
+    let timing = exec.report(50);
+    drop(exec);
+    let (command_hash, _) = hashes.finish();
+    Ok(ControllerOutcome {
+        frames: n,
+        command_hash,
+        timing,
+        counters: DfacCounters::from(dfac.counters()),
+    })
 }

@@ -644,3 +644,137 @@ mod faults {
         assert!(worst_q < 300e-6, "max |q| {worst_q:e} rad");
     }
 }
+
+mod pil {
+    use super::common::temp_dir;
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    fn dfac() -> Command {
+        Command::new(env!("CARGO_BIN_EXE_dfac"))
+    }
+
+    fn hash(dir: &std::path::Path) -> String {
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        s["command_hash"].as_str().unwrap().to_string()
+    }
+
+    #[test]
+    fn lockstep_pil_is_bit_identical_to_the_in_process_run_even_two_at_once() {
+        let dir = temp_dir("pil");
+        // Two PIL pairs at once (different seeds) and the in-process reference of each.
+        let start = |seed: &str, name: &str| {
+            dfac()
+                .args([
+                    "pil",
+                    "--duration",
+                    "300",
+                    "--seed",
+                    seed,
+                    "--quiet",
+                    "--out",
+                ])
+                .arg(dir.join(name))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let a = start("5", "pil-a");
+        let b = start("6", "pil-b");
+        for (seed, name) in [("5", "run-a"), ("6", "run-b")] {
+            let o = dfac()
+                .args([
+                    "run",
+                    "--duration",
+                    "300",
+                    "--seed",
+                    seed,
+                    "--quiet",
+                    "--telemetry-every",
+                    "0",
+                    "--out",
+                ])
+                .arg(dir.join(name))
+                .output()
+                .unwrap();
+            // 300 s is all transient: TABLE 1 is not met (exit 1), the run is complete.
+            assert_eq!(
+                o.status.code(),
+                Some(1),
+                "{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        for (child, name) in [(a, "pil-a"), (b, "pil-b")] {
+            let o = child.wait_with_output().unwrap();
+            assert_eq!(
+                o.status.code(),
+                Some(1),
+                "{name}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            assert!(dir.join(name).join("controller.json").is_file());
+        }
+        assert_eq!(hash(&dir.join("pil-a")), hash(&dir.join("run-a")));
+        assert_eq!(hash(&dir.join("pil-b")), hash(&dir.join("run-b")));
+        assert_ne!(hash(&dir.join("pil-a")), hash(&dir.join("pil-b")));
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn controller_detects_a_killed_plant_and_exits_non_zero() {
+        let dir = temp_dir("kill");
+        let run_id = format!("killtest-{}", std::process::id());
+        let mut controller = dfac()
+            .args(["controller", "--run-id", &run_id, "--duration", "21600"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut plant = dfac()
+            .args([
+                "plant",
+                "--run-id",
+                &run_id,
+                "--duration",
+                "21600",
+                "--quiet",
+                "--telemetry-every",
+                "0",
+                "--out",
+            ])
+            .arg(dir.join("p"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(700));
+        plant.kill().unwrap(); // SIGKILL
+        let killed = Instant::now();
+        plant.wait().unwrap();
+        let status = loop {
+            if let Some(s) = controller.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                killed.elapsed() < Duration::from_secs(10),
+                "controller did not notice the dead plant"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let detected = killed.elapsed();
+        let mut err = String::new();
+        std::io::Read::read_to_string(controller.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert_eq!(status.code(), Some(4), "{err}");
+        assert!(err.contains("plant") && err.contains("gone"), "{err}");
+        // One 50 ms deadline plus the registry check: well within three 100 ms frames.
+        assert!(
+            detected < Duration::from_millis(300),
+            "detected after {detected:?}"
+        );
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
