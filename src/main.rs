@@ -81,8 +81,9 @@ enum Command {
         /// Run identifier shared with the controller (iceoryx2 service prefix).
         #[arg(long)]
         run_id: String,
-        /// Busy-poll this long before blocking on the peer's event, microseconds.
-        #[arg(long, default_value_t = 0)]
+        /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
+        /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
+        #[arg(long, default_value_t = 50)]
         spin_us: u64,
         /// Results folder.
         #[arg(long, value_name = "DIR")]
@@ -101,8 +102,9 @@ enum Command {
         /// Run identifier shared with the plant.
         #[arg(long)]
         run_id: String,
-        /// Busy-poll this long before blocking on the peer's event, microseconds.
-        #[arg(long, default_value_t = 0)]
+        /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
+        /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
+        #[arg(long, default_value_t = 50)]
         spin_us: u64,
         /// Folder for controller.json.
         #[arg(long, value_name = "DIR")]
@@ -112,8 +114,9 @@ enum Command {
     Pil {
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Busy-poll this long before blocking on the peer's event, microseconds.
-        #[arg(long, default_value_t = 0)]
+        /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
+        /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
+        #[arg(long, default_value_t = 50)]
         spin_us: u64,
         /// Results folder.
         #[arg(long, value_name = "DIR")]
