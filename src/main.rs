@@ -109,6 +109,15 @@ enum Command {
         /// Folder for controller.json.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Record every sensor frame received and command sent into this log (for `dfac replay`).
+        #[arg(long, value_name = "FILE")]
+        record: Option<PathBuf>,
+    },
+    /// Re-run the DFAC on a recorded log and compare its commands with the recorded ones, bit
+    /// for bit (exit 0 identical, 1 different, 2 a corrupted or truncated log).
+    Replay {
+        /// The log (`sensors.log` of a PIL run).
+        log: PathBuf,
     },
     /// Processor-in-the-loop, lockstep: plant and controller as two processes over iceoryx2.
     Pil {
@@ -218,15 +227,42 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 Mode::Remote(run_id, wait(spin_us)),
             )
         }
+        Command::Replay { log } => {
+            let r = dfac::replay::replay(&log).map_err(|e| Failure(2, e))?;
+            println!(
+                "dfac replay {}: {} frames compared",
+                log.display(),
+                r.frames
+            );
+            if let Some((frame, what)) = &r.first_difference {
+                return Err(Failure(
+                    1,
+                    anyhow::anyhow!("first difference at frame {frame}: {what}"),
+                ));
+            }
+            println!("  commands bit-identical to the recorded ones");
+            if let Some((offset, what)) = r.defect {
+                return Err(Failure(
+                    2,
+                    anyhow::anyhow!(
+                        "{}: byte offset {offset}: {what} (the {} frames before it match)",
+                        log.display(),
+                        r.frames
+                    ),
+                ));
+            }
+            Ok(())
+        }
         Command::Controller {
             scenario,
             run_id,
             spin_us,
             out,
+            record,
         } => {
             let scn = load(&scenario)?;
-            let r =
-                runner::pil_controller(&scn, &run_id, wait(spin_us)).map_err(|e| Failure(4, e))?;
+            let r = runner::pil_controller(&scn, &run_id, wait(spin_us), record.as_deref())
+                .map_err(|e| Failure(4, e))?;
             println!(
                 "dfac controller: {} frames answered, command hash {}",
                 r.frames, r.command_hash
@@ -378,7 +414,12 @@ fn pil(
     };
     let mut controller = spawn(
         "controller",
-        &["--out".into(), out_dir.display().to_string()],
+        &[
+            "--out".into(),
+            out_dir.display().to_string(),
+            "--record".into(),
+            out_dir.join("sensors.log").display().to_string(),
+        ],
     )?;
     let mut plant_args = vec!["--out".into(), out_dir.display().to_string()];
     if quiet {

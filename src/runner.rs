@@ -317,11 +317,19 @@ pub struct ControllerOutcome {
 
 /// The controller process of a lockstep PIL run `run_id`: the DFAC on the executive (lockstep
 /// clock, released by each sensor frame), answering `scn.frames()` frames.
+///
+/// With `record`, every sensor frame received and the command sent are written to that log
+/// (see `replay`); in lockstep the file is written between frames, off any deadline.
 pub fn pil_controller(
     scn: &Scenario,
     run_id: &str,
     wait: Wait,
+    record: Option<&Path>,
 ) -> anyhow::Result<ControllerOutcome> {
+    let mut recorder = match record {
+        Some(p) => Some(crate::replay::Recorder::create(p, &scn.to_toml())?),
+        None => None,
+    };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
     let mut dfac = Dfac::new(&cfg).context("building the DFAC")?;
     let side =
@@ -360,6 +368,12 @@ pub fn pil_controller(
         hashes.command(&bus.command);
         side.send(&bus.command)
             .with_context(|| format!("sending command frame {i}"))?;
+        if let Some(r) = recorder.as_mut() {
+            r.record(&bus.sensors, &bus.command)?;
+        }
+    }
+    if let Some(r) = recorder {
+        r.finish()?;
     }
     let timing = exec.report(50);
     drop(exec);

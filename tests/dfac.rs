@@ -778,3 +778,84 @@ mod pil {
         std::fs::remove_dir_all(dir).ok();
     }
 }
+
+mod replay {
+    use super::common::temp_dir;
+    use dfac::replay::{read, replay, Recorder};
+    use dfac::scenario::Scenario;
+    use std::process::Command;
+
+    #[test]
+    fn pil_log_replays_bit_identically_and_defects_name_their_offset() {
+        let dir = temp_dir("replay");
+        let o = Command::new(env!("CARGO_BIN_EXE_dfac"))
+            .args(["pil", "--duration", "120", "--quiet", "--out"])
+            .arg(dir.join("r"))
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        ); // short: transient only
+        let log = dir.join("r").join("sensors.log");
+        let r = replay(&log).unwrap();
+        assert_eq!(r.frames, 1200);
+        assert!(r.first_difference.is_none() && r.defect.is_none(), "{r:?}");
+
+        let bytes = std::fs::read(&log).unwrap();
+        let header = bytes.len() - 1200 * 264;
+        // One flipped bit in record 600: the 600 records before it still replay.
+        let mut bad = bytes.clone();
+        bad[header + 600 * 264 + 17] ^= 0x10;
+        std::fs::write(dir.join("bad.log"), &bad).unwrap();
+        let r = replay(&dir.join("bad.log")).unwrap();
+        assert_eq!(r.frames, 600);
+        let (off, what) = r.defect.unwrap();
+        assert_eq!(off, header + 600 * 264);
+        assert!(
+            what.contains("record 600") && what.contains("checksum"),
+            "{what}"
+        );
+        // Truncated in the middle of the last record.
+        std::fs::write(dir.join("trunc.log"), &bytes[..bytes.len() - 100]).unwrap();
+        let r = replay(&dir.join("trunc.log")).unwrap();
+        assert_eq!(r.frames, 1199);
+        assert_eq!(r.defect.unwrap().0, header + 1199 * 264);
+        // A damaged header is refused outright, naming the offset.
+        std::fs::write(dir.join("magic.log"), b"NOTALOG!").unwrap();
+        let e = read(&dir.join("magic.log")).err().unwrap().to_string();
+        assert!(e.contains("byte offset 0") && e.contains("magic"), "{e}");
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn a_different_command_is_reported_at_its_frame() {
+        // A log whose command 37 differs from what this DFAC computes, as a log recorded with
+        // another flight build would.
+        let dir = temp_dir("replay-diff");
+        let scn = Scenario::default_scenario();
+        let mut plant = dfac_sim::Plant::new(&scn.plant, 1).unwrap();
+        let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config().unwrap()).unwrap();
+        let path = dir.join("diff.log");
+        let mut rec = Recorder::create(&path, &scn.to_toml()).unwrap();
+        let (mut s, _) = plant.initial();
+        for i in 0..50u64 {
+            let mut c = dfac.step(&s);
+            let next = plant.step(&c).0;
+            if i == 37 {
+                c.mta_thrust[3] += 1e-12;
+            }
+            rec.record(&s, &c).unwrap();
+            s = next;
+        }
+        rec.finish().unwrap();
+        let r = replay(&path).unwrap();
+        assert_eq!(r.frames, 50);
+        let (frame, what) = r.first_difference.unwrap();
+        assert_eq!(frame, 37);
+        assert!(what.contains("mta_thrust[3]"), "{what}");
+        std::fs::remove_dir_all(dir).ok();
+    }
+}

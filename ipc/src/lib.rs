@@ -22,6 +22,10 @@ pub mod transport;
 
 pub use frames::*;
 
+/// Fingerprint of the frame definitions (FNV-1a 64 of `frames.rs`, computed by `build.rs`):
+/// peers and logs made from different frames carry a different value.
+pub const FRAMES_FINGERPRINT: &str = env!("DFAC_FRAMES_FP");
+
 /// DFAC time unit T of the paper, in seconds (10 Hz).
 pub const FRAME_PERIOD_S: f64 = 0.1;
 

@@ -1,0 +1,254 @@
+//! Record and replay of a controller's inputs, for V&V: the controller of a PIL run writes
+//! every sensor frame it received together with the command it answered; `dfac replay` feeds
+//! the frames to a fresh DFAC built from the scenario stored in the log and checks that the
+//! commands come out bit for bit the same, printing the first difference if any.
+//!
+//! Format (little-endian): magic `DFACLOG1`, u32 version (1), u32 sensor-frame size, u32
+//! command-frame size, u32 fingerprint length + the frame fingerprint (`dfac_ipc::
+//! FRAMES_FINGERPRINT`), u32 scenario length + the resolved scenario TOML; then one record per
+//! frame: sensor frame bytes, command frame bytes, FNV-1a 64 of both. A corrupted or truncated
+//! log is reported with the byte offset of the first bad record; the records before it are
+//! still replayed.
+
+use std::fs::File;
+use std::io::{BufWriter, Read, Write};
+use std::path::Path;
+
+use anyhow::Context;
+
+use dfac_ipc::{AsBytes, CommandFrame, SensorFrame, FRAMES_FINGERPRINT};
+
+const MAGIC: &[u8; 8] = b"DFACLOG1";
+const VERSION: u32 = 1;
+const S: usize = core::mem::size_of::<SensorFrame>();
+const C: usize = core::mem::size_of::<CommandFrame>();
+const RECORD: usize = S + C + 8;
+
+fn fnv(parts: &[&[u8]]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in parts {
+        for &b in *p {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// A log being written.
+pub struct Recorder {
+    out: BufWriter<File>,
+}
+
+impl Recorder {
+    /// Create `path` with its header.
+    pub fn create(path: &Path, scenario_toml: &str) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        let f = File::create(path).with_context(|| format!("creating log {}", path.display()))?;
+        let mut out = BufWriter::with_capacity(1 << 20, f);
+        out.write_all(MAGIC)?;
+        for v in [VERSION, S as u32, C as u32, FRAMES_FINGERPRINT.len() as u32] {
+            out.write_all(&v.to_le_bytes())?;
+        }
+        out.write_all(FRAMES_FINGERPRINT.as_bytes())?;
+        out.write_all(&(scenario_toml.len() as u32).to_le_bytes())?;
+        out.write_all(scenario_toml.as_bytes())?;
+        Ok(Self { out })
+    }
+
+    /// Append one frame.
+    pub fn record(&mut self, s: &SensorFrame, c: &CommandFrame) -> anyhow::Result<()> {
+        self.out.write_all(s.as_bytes())?;
+        self.out.write_all(c.as_bytes())?;
+        self.out
+            .write_all(&fnv(&[s.as_bytes(), c.as_bytes()]).to_le_bytes())?;
+        Ok(())
+    }
+
+    /// Flush to disk.
+    pub fn finish(mut self) -> anyhow::Result<()> {
+        self.out.flush().context("flushing the log")
+    }
+}
+
+/// A frame read back.
+fn frame<T: Copy + Default + AsBytes>(bytes: &[u8]) -> T {
+    let mut v = T::default();
+    // SAFETY: T is one of the padding-free repr(C) frames (AsBytes), every bit pattern of its
+    // u64/u32/f64 fields is valid, and `bytes` has exactly size_of::<T>() bytes.
+    unsafe {
+        core::ptr::copy_nonoverlapping(
+            bytes.as_ptr(),
+            (&mut v as *mut T).cast::<u8>(),
+            core::mem::size_of::<T>(),
+        );
+    }
+    v
+}
+
+/// A log read back: the scenario, the frames, and the first defect if any.
+pub struct Log {
+    /// Resolved scenario TOML of the recorded run.
+    pub scenario: String,
+    /// Valid records, in order.
+    pub records: Vec<(SensorFrame, CommandFrame)>,
+    /// First defect: (byte offset, what).
+    pub defect: Option<(usize, String)>,
+}
+
+/// Read a log; a bad header is an error naming its offset, a bad record ends the valid part.
+pub fn read(path: &Path) -> anyhow::Result<Log> {
+    let mut bytes = Vec::new();
+    File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .with_context(|| format!("reading log {}", path.display()))?;
+    let bad =
+        |off: usize, what: &str| anyhow::anyhow!("{}: byte offset {off}: {what}", path.display());
+    let mut off = 0usize;
+    let take = |n: usize, what: &str, off: &mut usize| -> anyhow::Result<&[u8]> {
+        let end = off
+            .checked_add(n)
+            .filter(|&e| e <= bytes.len())
+            .ok_or_else(|| bad(*off, &format!("truncated header ({what})")))?;
+        let s = &bytes[*off..end];
+        *off = end;
+        Ok(s)
+    };
+    if take(8, "magic", &mut off)? != MAGIC {
+        return Err(bad(0, "not a dfac log (magic)"));
+    }
+    let u32_at = |what: &str, off: &mut usize| -> anyhow::Result<u32> {
+        Ok(u32::from_le_bytes(
+            take(4, what, off)?.try_into().expect("4 bytes"),
+        ))
+    };
+    let version = u32_at("version", &mut off)?;
+    if version != VERSION {
+        return Err(bad(
+            8,
+            &format!("version {version}, this build reads {VERSION}"),
+        ));
+    }
+    let (s, c) = (
+        u32_at("sensor size", &mut off)? as usize,
+        u32_at("command size", &mut off)? as usize,
+    );
+    if (s, c) != (S, C) {
+        return Err(bad(
+            12,
+            &format!("frame sizes {s}/{c}, this build has {S}/{C}"),
+        ));
+    }
+    let fp_len = u32_at("fingerprint length", &mut off)? as usize;
+    let fp_off = off;
+    let fp = take(fp_len, "fingerprint", &mut off)?.to_vec();
+    if fp != FRAMES_FINGERPRINT.as_bytes() {
+        return Err(bad(
+            fp_off,
+            &format!(
+                "frames fingerprint {} differs from this build's {FRAMES_FINGERPRINT}",
+                String::from_utf8_lossy(&fp)
+            ),
+        ));
+    }
+    let sc_len = u32_at("scenario length", &mut off)? as usize;
+    let sc_off = off;
+    let scenario = String::from_utf8(take(sc_len, "scenario", &mut off)?.to_vec())
+        .map_err(|_| bad(sc_off, "scenario is not UTF-8"))?;
+    let mut records = Vec::with_capacity((bytes.len() - off) / RECORD);
+    let mut defect = None;
+    while off < bytes.len() {
+        let k = records.len();
+        if bytes.len() - off < RECORD {
+            defect = Some((
+                off,
+                format!(
+                    "truncated: record {k} has {} of {RECORD} bytes",
+                    bytes.len() - off
+                ),
+            ));
+            break;
+        }
+        let r = &bytes[off..off + RECORD];
+        let sum = u64::from_le_bytes(r[S + C..].try_into().expect("8 bytes"));
+        if sum != fnv(&[&r[..S], &r[S..S + C]]) {
+            defect = Some((off, format!("record {k}: checksum mismatch (corrupted)")));
+            break;
+        }
+        records.push((
+            frame::<SensorFrame>(&r[..S]),
+            frame::<CommandFrame>(&r[S..S + C]),
+        ));
+        off += RECORD;
+    }
+    Ok(Log {
+        scenario,
+        records,
+        defect,
+    })
+}
+
+/// Result of a replay.
+#[derive(Debug)]
+pub struct Replay {
+    /// Frames compared.
+    pub frames: usize,
+    /// First frame whose command differs: (frame number, what differs).
+    pub first_difference: Option<(u64, String)>,
+    /// Defect of the log, if any: (byte offset, what).
+    pub defect: Option<(usize, String)>,
+}
+
+fn diff(a: &CommandFrame, b: &CommandFrame) -> String {
+    let mut d = Vec::new();
+    if a.ita_thrust.to_bits() != b.ita_thrust.to_bits() {
+        d.push(format!(
+            "ita_thrust {:e} recorded, {:e} replayed",
+            a.ita_thrust, b.ita_thrust
+        ));
+    }
+    for k in 0..a.mta_thrust.len() {
+        if a.mta_thrust[k].to_bits() != b.mta_thrust[k].to_bits() {
+            d.push(format!(
+                "mta_thrust[{k}] {:e} recorded, {:e} replayed",
+                a.mta_thrust[k], b.mta_thrust[k]
+            ));
+        }
+    }
+    for (name, x, y) in [
+        ("frame", a.frame, b.frame),
+        ("mode", a.mode.into(), b.mode.into()),
+        ("health", a.health.into(), b.health.into()),
+    ] {
+        if x != y {
+            d.push(format!("{name} {x} recorded, {y} replayed"));
+        }
+    }
+    if a.time.to_bits() != b.time.to_bits() {
+        d.push(format!("time {} recorded, {} replayed", a.time, b.time));
+    }
+    d.join("; ")
+}
+
+/// Re-run the DFAC of the log's scenario on its sensor frames and compare the commands.
+pub fn replay(path: &Path) -> anyhow::Result<Replay> {
+    let log = read(path)?;
+    let scn =
+        crate::scenario::Scenario::load(Some((&log.scenario, "log scenario")), &Default::default())
+            .context("the scenario stored in the log")?;
+    let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config()?)?;
+    let mut first_difference = None;
+    for (s, recorded) in &log.records {
+        let c = dfac.step(s);
+        if c.as_bytes() != recorded.as_bytes() && first_difference.is_none() {
+            first_difference = Some((s.frame, diff(recorded, &c)));
+        }
+    }
+    Ok(Replay {
+        frames: log.records.len(),
+        first_difference,
+        defect: log.defect,
+    })
+}
