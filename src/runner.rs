@@ -57,6 +57,26 @@ pub struct RunOutcome {
     pub timing: TimingReport,
 }
 
+/// The executive of a lockstep run: one control task at period 1 on the lockstep clock. Wall
+/// time per task only: thread CPU time costs a system call per task (~0.2 us here), which
+/// would dominate a DFAC frame; `dfac timing` measures it.
+fn lockstep_executive<'a, T: dfac_executive::Task<Bus> + 'a>(
+    name: &'static str,
+    task: &'a mut T,
+) -> anyhow::Result<Executive<'a, Bus, Lockstep, 1>> {
+    let table = TaskTable::<Bus, 1>::builder()
+        .task(TaskSpec::new(name, 1), task)
+        .build()
+        .context("building the task table")?;
+    let config = Config {
+        cpu_time: CpuTime::Off,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, Lockstep::new(), config);
+    exec.start();
+    Ok(exec)
+}
+
 /// What the executive's task reads and writes at frame boundaries.
 struct Bus {
     sensors: SensorFrame,
@@ -209,18 +229,7 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         Err(e) => b.error = Some(e),
     };
     let task_name = if closed { "dfac" } else { "open_loop" };
-    let table = TaskTable::<Bus, 1>::builder()
-        .task(TaskSpec::new(task_name, 1), &mut control)
-        .build()
-        .context("building the task table")?;
-    // Wall time per task only: thread CPU time costs a system call per task (~0.2 us here),
-    // which would dominate a frame of the DFAC; `dfac timing` measures it.
-    let config = Config {
-        cpu_time: CpuTime::Off,
-        ..Config::default()
-    };
-    let mut exec = Executive::new(table, Lockstep::new(), config);
-    exec.start();
+    let mut exec = lockstep_executive(task_name, &mut control)?;
     let start = Instant::now();
     for i in 0..n {
         exec.run_frame(&mut bus);
@@ -342,16 +351,7 @@ pub fn pil_controller(
         error: None,
     };
     let mut task = |_frame: u64, b: &mut Bus| b.command = dfac.step(&b.sensors);
-    let table = TaskTable::<Bus, 1>::builder()
-        .task(TaskSpec::new("dfac", 1), &mut task)
-        .build()
-        .context("building the task table")?;
-    let config = Config {
-        cpu_time: CpuTime::Off,
-        ..Config::default()
-    };
-    let mut exec = Executive::new(table, Lockstep::new(), config);
-    exec.start();
+    let mut exec = lockstep_executive("dfac", &mut task)?;
     let mut hashes = Hashes::default();
     let n = scn.frames();
     for i in 0..n {

@@ -144,6 +144,43 @@ impl Figures<'_> {
         Ok(())
     }
 
+    /// One figure of a variable's three axes against its TABLE 1 mask (micro-units), with the
+    /// plotted data as CSV beside it.
+    fn three_axis(
+        &mut self,
+        file: &str,
+        title: &str,
+        unit: &str,
+        label: &str,
+        var: Variable,
+        psds: &[Psd],
+    ) -> anyhow::Result<()> {
+        let mut plot = Plot::new(title, "frequency [Hz]", unit).log_log();
+        let data: Vec<Vec<f64>> = psds.iter().map(|p| root(p, 1e6)).collect();
+        for (k, r) in data.iter().enumerate() {
+            plot.push(Series::line(
+                format!("{label} {}", AXES[k]),
+                psds[k].freqs.clone(),
+                r.clone(),
+            ));
+        }
+        let freqs = &psds[0].freqs;
+        let (mx, my) = var.mask(FS, freqs[1]);
+        plot.push(Series::mask(
+            format!("TABLE 1 {}", var.name()),
+            mx,
+            my.iter().map(|b| b * 1e6).collect(),
+            MaskShape::Stepped,
+        ));
+        self.save(&format!("{file}.svg"), &plot)?;
+        self.csv(
+            &format!("{file}.csv"),
+            &["freq_hz", "x", "y", "z"],
+            freqs,
+            &data,
+        )
+    }
+
     fn csv(
         &mut self,
         name: &str,
@@ -273,39 +310,12 @@ fn analyse(
             "fig2_gradiometer_angular",
         ),
     ] {
-        let mut plot = Plot::new(
-            format!("Gradiometer {kind} noise root PSD (Fig. 2)"),
-            "frequency [Hz]",
-            unit,
-        )
-        .log_log();
-        let mut freqs = Vec::new();
-        let mut data = Vec::new();
-        for (k, axis) in AXES.iter().enumerate() {
-            let p = spectrum(&cols[k])?;
-            let r = root(&p, 1e6);
-            plot.push(Series::line(
-                format!("{kind} {axis}"),
-                p.freqs.clone(),
-                r.clone(),
-            ));
-            freqs = p.freqs;
-            data.push(r);
-        }
-        let (mx, my) = var.mask(FS, freqs[1]);
-        plot.push(Series::mask(
-            format!("TABLE 1 {}", var.name()),
-            mx,
-            my.iter().map(|b| b * 1e6).collect(),
-            MaskShape::Stepped,
-        ));
-        figs.save(&format!("{file}.svg"), &plot)?;
-        figs.csv(
-            &format!("{file}.csv"),
-            &["freq_hz", "x", "y", "z"],
-            &freqs,
-            &data,
-        )?;
+        let psds = cols
+            .iter()
+            .map(|c| spectrum(c))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let title = format!("Gradiometer {kind} noise root PSD (Fig. 2)");
+        figs.three_axis(file, &title, unit, kind, var, &psds)?;
     }
 
     // TABLE 1 cells on truth, and the paper's Fig. 4 (a) and Fig. 5 (q, Delta omega,
@@ -327,37 +337,15 @@ fn analyse(
             Variable::DeltaOmega => ("fig5_delta_omega", "Rate w.r.t. LORF Delta omega (Fig. 5)"),
             Variable::Q => ("fig5_q", "Attitude w.r.t. LORF q (Fig. 5)"),
         };
-        let mut plot = Plot::new(title, "frequency [Hz]", var.unit()).log_log();
-        let mut freqs = Vec::new();
-        let mut data = Vec::new();
+        let mut psds = Vec::with_capacity(3);
         for (k, col) in cols.iter().enumerate() {
             let span = &col[skip..];
             let mean = span.iter().sum::<f64>() / span.len() as f64;
             let p = spectrum(col)?;
             table.extend(table1::judge(var, k, &p, FS, mean));
-            let r = root(&p, 1e6);
-            plot.push(Series::line(
-                format!("{} {}", var.name(), AXES[k]),
-                p.freqs.clone(),
-                r.clone(),
-            ));
-            freqs = p.freqs;
-            data.push(r);
+            psds.push(p);
         }
-        let (mx, my) = var.mask(FS, freqs[1]);
-        plot.push(Series::mask(
-            "TABLE 1",
-            mx,
-            my.iter().map(|b| b * 1e6).collect(),
-            MaskShape::Stepped,
-        ));
-        figs.save(&format!("{fig}.svg"), &plot)?;
-        figs.csv(
-            &format!("{fig}.csv"),
-            &["freq_hz", "x", "y", "z"],
-            &freqs,
-            &data,
-        )?;
+        figs.three_axis(fig, title, var.unit(), var.name(), var, &psds)?;
     }
 
     let seg = drag_psd.segments;
