@@ -779,6 +779,65 @@ mod pil {
     }
 }
 
+mod pil_plant_side {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn plant_detects_a_killed_controller_and_exits_non_zero() {
+        let dir = super::common::temp_dir("kill-ctl");
+        let run_id = format!("killctl-{}", std::process::id());
+        let dfac = || Command::new(env!("CARGO_BIN_EXE_dfac"));
+        let mut plant = dfac()
+            .args([
+                "plant",
+                "--run-id",
+                &run_id,
+                "--duration",
+                "21600",
+                "--quiet",
+                "--telemetry-every",
+                "0",
+                "--out",
+            ])
+            .arg(dir.join("p"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut controller = dfac()
+            .args(["controller", "--run-id", &run_id, "--duration", "21600"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(700));
+        controller.kill().unwrap(); // SIGKILL
+        let killed = Instant::now();
+        controller.wait().unwrap();
+        let status = loop {
+            if let Some(s) = plant.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                killed.elapsed() < Duration::from_secs(10),
+                "plant did not notice the dead controller"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let detected = killed.elapsed();
+        let mut err = String::new();
+        std::io::Read::read_to_string(plant.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert_eq!(status.code(), Some(4), "{err}");
+        assert!(err.contains("controller") && err.contains("gone"), "{err}");
+        assert!(
+            detected < Duration::from_millis(300),
+            "detected after {detected:?}"
+        );
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
+
 mod replay {
     use super::common::temp_dir;
     use dfac::replay::{read, replay, Recorder};
