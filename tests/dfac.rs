@@ -724,117 +724,69 @@ mod pil {
         std::fs::remove_dir_all(dir).ok();
     }
 
-    #[test]
-    fn controller_detects_a_killed_plant_and_exits_non_zero() {
-        let dir = temp_dir("kill");
-        let run_id = format!("killtest-{}", std::process::id());
-        let mut controller = dfac()
-            .args(["controller", "--run-id", &run_id, "--duration", "21600"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut plant = dfac()
-            .args([
-                "plant",
-                "--run-id",
-                &run_id,
-                "--duration",
-                "21600",
-                "--quiet",
-                "--telemetry-every",
-                "0",
-                "--out",
-            ])
-            .arg(dir.join("p"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
+    /// Start a PIL pair on its own run id, SIGKILL `victim` ("plant" or "controller") after
+    /// 0.7 s, and assert that the survivor exits 4 naming the dead peer, within 300 ms: one
+    /// 50 ms deadline plus the registry check, well within three 100 ms frames.
+    fn kill_and_watch(victim: &str) {
+        let dir = temp_dir(&format!("kill-{victim}"));
+        let run_id = format!("kill{victim}-{}", std::process::id());
+        let start = |role: &str, watched: bool| {
+            let mut c = dfac();
+            c.args([role, "--run-id", &run_id, "--duration", "21600"]);
+            if role == "plant" {
+                c.args(["--quiet", "--telemetry-every", "0", "--out"])
+                    .arg(dir.join("p"));
+            }
+            c.stdout(Stdio::null())
+                .stderr(if watched {
+                    Stdio::piped()
+                } else {
+                    Stdio::null()
+                })
+                .spawn()
+                .unwrap()
+        };
+        let survivor_role = if victim == "plant" {
+            "controller"
+        } else {
+            "plant"
+        };
+        let mut survivor = start(survivor_role, true);
+        let mut doomed = start(victim, false);
         std::thread::sleep(Duration::from_millis(700));
-        plant.kill().unwrap(); // SIGKILL
+        doomed.kill().unwrap(); // SIGKILL
         let killed = Instant::now();
-        plant.wait().unwrap();
+        doomed.wait().unwrap();
         let status = loop {
-            if let Some(s) = controller.try_wait().unwrap() {
+            if let Some(s) = survivor.try_wait().unwrap() {
                 break s;
             }
             assert!(
                 killed.elapsed() < Duration::from_secs(10),
-                "controller did not notice the dead plant"
+                "{survivor_role} did not notice the dead {victim}"
             );
             std::thread::sleep(Duration::from_millis(5));
         };
         let detected = killed.elapsed();
         let mut err = String::new();
-        std::io::Read::read_to_string(controller.stderr.as_mut().unwrap(), &mut err).unwrap();
+        std::io::Read::read_to_string(survivor.stderr.as_mut().unwrap(), &mut err).unwrap();
         assert_eq!(status.code(), Some(4), "{err}");
-        assert!(err.contains("plant") && err.contains("gone"), "{err}");
-        // One 50 ms deadline plus the registry check: well within three 100 ms frames.
+        assert!(err.contains(victim) && err.contains("gone"), "{err}");
         assert!(
             detected < Duration::from_millis(300),
             "detected after {detected:?}"
         );
         std::fs::remove_dir_all(dir).ok();
     }
-}
 
-mod pil_plant_side {
-    use std::process::{Command, Stdio};
-    use std::time::{Duration, Instant};
+    #[test]
+    fn controller_detects_a_killed_plant_and_exits_non_zero() {
+        kill_and_watch("plant");
+    }
 
     #[test]
     fn plant_detects_a_killed_controller_and_exits_non_zero() {
-        let dir = super::common::temp_dir("kill-ctl");
-        let run_id = format!("killctl-{}", std::process::id());
-        let dfac = || Command::new(env!("CARGO_BIN_EXE_dfac"));
-        let mut plant = dfac()
-            .args([
-                "plant",
-                "--run-id",
-                &run_id,
-                "--duration",
-                "21600",
-                "--quiet",
-                "--telemetry-every",
-                "0",
-                "--out",
-            ])
-            .arg(dir.join("p"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut controller = dfac()
-            .args(["controller", "--run-id", &run_id, "--duration", "21600"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(Duration::from_millis(700));
-        controller.kill().unwrap(); // SIGKILL
-        let killed = Instant::now();
-        controller.wait().unwrap();
-        let status = loop {
-            if let Some(s) = plant.try_wait().unwrap() {
-                break s;
-            }
-            assert!(
-                killed.elapsed() < Duration::from_secs(10),
-                "plant did not notice the dead controller"
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        };
-        let detected = killed.elapsed();
-        let mut err = String::new();
-        std::io::Read::read_to_string(plant.stderr.as_mut().unwrap(), &mut err).unwrap();
-        assert_eq!(status.code(), Some(4), "{err}");
-        assert!(err.contains("controller") && err.contains("gone"), "{err}");
-        assert!(
-            detected < Duration::from_millis(300),
-            "detected after {detected:?}"
-        );
-        std::fs::remove_dir_all(dir).ok();
+        kill_and_watch("controller");
     }
 }
 
