@@ -51,6 +51,94 @@ struct ScenarioArgs {
     solar: Option<Solar>,
 }
 
+/// Wall-clock set-up of one PIL process (given by `dfac pil --wall-clock`).
+#[derive(clap::Args, Clone)]
+struct WallArgs {
+    /// Wall-clock PIL: frame 0's release on CLOCK_MONOTONIC, ns (the same for plant and
+    /// controller); without it the run is lockstep.
+    #[arg(long, value_name = "NS")]
+    epoch_ns: Option<u64>,
+    #[command(flatten)]
+    timing: WallTiming,
+    /// Run the executive thread at SCHED_FIFO with this priority (1..=99).
+    #[arg(long, value_name = "P")]
+    fifo: Option<i32>,
+    /// Pin the executive thread to this CPU.
+    #[arg(long, value_name = "C")]
+    cpu: Option<usize>,
+    /// Wall-clock plant: do not publish sensor frames FIRST..LAST (inclusive), a lost link.
+    #[arg(long, value_name = "FIRST..LAST", value_parser = frame_range)]
+    drop_sensor_frames: Option<[u64; 2]>,
+}
+
+fn frame_range(s: &str) -> Result<[u64; 2], String> {
+    let bad = || format!("{s:?}: expected FIRST..LAST, frame numbers with FIRST <= LAST");
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    let (a, b): (u64, u64) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if a > b {
+        return Err(bad());
+    }
+    Ok([a, b])
+}
+
+/// Frame timing of a wall-clock PIL run.
+#[derive(clap::Args, Clone, Copy)]
+struct WallTiming {
+    /// Wall-clock PIL: wall period of a frame, ms (100 = real time; shorter runs faster).
+    #[arg(long, value_name = "MS", default_value_t = 100.0)]
+    period_ms: f64,
+    /// Wall-clock PIL: controller release after the plant's, ms (default: half the period).
+    #[arg(long, value_name = "MS")]
+    offset_ms: Option<f64>,
+    /// Wall-clock PIL: lock all memory (mlockall) in each process.
+    #[arg(long)]
+    mlock: bool,
+}
+
+impl WallTiming {
+    /// (period, offset) in ns, checked.
+    fn ns(&self) -> Result<(u64, u64), Failure> {
+        let bad = |m: String| Failure(2, anyhow::anyhow!(m));
+        if !(self.period_ms.is_finite() && self.period_ms >= 1.0 && self.period_ms <= 10_000.0) {
+            return Err(bad(format!(
+                "--period-ms {}: must be within 1..=10000 ms",
+                self.period_ms
+            )));
+        }
+        let offset = self.offset_ms.unwrap_or(self.period_ms / 2.0);
+        if !(offset.is_finite() && offset >= 0.0 && offset < self.period_ms) {
+            return Err(bad(format!(
+                "--offset-ms {offset}: must be >= 0 and below the period ({} ms)",
+                self.period_ms
+            )));
+        }
+        Ok(((self.period_ms * 1e6) as u64, (offset * 1e6) as u64))
+    }
+}
+
+impl WallArgs {
+    fn wall_clock(&self) -> Result<Option<dfac::pil::WallClock>, Failure> {
+        let Some(epoch_ns) = self.epoch_ns else {
+            return Ok(None);
+        };
+        let (period_ns, offset_ns) = self.timing.ns()?;
+        Ok(Some(dfac::pil::WallClock {
+            epoch_ns,
+            period_ns,
+            offset_ns,
+            rt: dfac_executive::rt::RtConfig {
+                fifo_priority: self.fifo,
+                lock_memory: self.timing.mlock,
+                cpu: self.cpu,
+            },
+            drop_sensor_frames: self.drop_sensor_frames,
+        }))
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario in one process (plant and controller in lockstep) and write a results folder.
@@ -74,8 +162,10 @@ enum Command {
     /// Run the flight software on the rate-monotonic executive with the wall clock and write
     /// timing evidence (release latency, execution times, pWCET, schedulability).
     Timing(dfac::timing::TimingArgs),
-    /// The plant process of a lockstep processor-in-the-loop run (started by `dfac pil`).
+    /// The plant process of a processor-in-the-loop run (started by `dfac pil`).
     Plant {
+        #[command(flatten)]
+        wall: WallArgs,
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Run identifier shared with the controller (iceoryx2 service prefix).
@@ -95,8 +185,10 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
-    /// The controller process of a lockstep processor-in-the-loop run (started by `dfac pil`).
+    /// The controller process of a processor-in-the-loop run (started by `dfac pil`).
     Controller {
+        #[command(flatten)]
+        wall: WallArgs,
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Run identifier shared with the plant.
@@ -119,10 +211,32 @@ enum Command {
         /// The log (`sensors.log` of a PIL run).
         log: PathBuf,
     },
-    /// Processor-in-the-loop, lockstep: plant and controller as two processes over iceoryx2.
+    /// Processor-in-the-loop: plant and controller as two processes over iceoryx2, in
+    /// lockstep (default) or each on its own wall-clock executive (--wall-clock).
     Pil {
         #[command(flatten)]
         scenario: ScenarioArgs,
+        /// Wall clock: each process on its own executive on CLOCK_MONOTONIC at --period-ms,
+        /// the controller released --offset-ms after the plant.
+        #[arg(long)]
+        wall_clock: bool,
+        #[command(flatten)]
+        timing: WallTiming,
+        /// Wall clock: time from now to frame 0, ms (both processes start and connect in it).
+        #[arg(long, value_name = "MS", default_value_t = 1000)]
+        start_delay_ms: u64,
+        /// Wall clock: SCHED_FIFO priority of both executive threads (1..=99).
+        #[arg(long, value_name = "P")]
+        fifo: Option<i32>,
+        /// Wall clock: pin the plant's executive thread to this CPU.
+        #[arg(long, value_name = "C")]
+        plant_cpu: Option<usize>,
+        /// Wall clock: pin the controller's executive thread to this CPU.
+        #[arg(long, value_name = "C")]
+        controller_cpu: Option<usize>,
+        /// Wall clock: the plant does not publish sensor frames FIRST..LAST (fault injection).
+        #[arg(long, value_name = "FIRST..LAST", value_parser = frame_range)]
+        drop_sensor_frames: Option<[u64; 2]>,
         /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
         /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
         #[arg(long, default_value_t = 50)]
@@ -211,6 +325,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             simulate(&scn, out, telemetry_every, quiet, mode)
         }
         Command::Plant {
+            wall,
             scenario,
             run_id,
             spin_us,
@@ -219,13 +334,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             quiet,
         } => {
             let scn = load(&scenario)?;
-            simulate(
-                &scn,
-                out,
-                telemetry_every,
-                quiet,
-                Mode::Remote(run_id, wait(spin_us)),
-            )
+            let mode = match wall.wall_clock()? {
+                Some(wc) => Mode::WallClock(run_id, wc),
+                None => Mode::Remote(run_id, wait(spin_us)),
+            };
+            simulate(&scn, out, telemetry_every, quiet, mode)
         }
         Command::Replay { log } => {
             let r = dfac::replay::replay(&log).map_err(|e| Failure(2, e))?;
@@ -254,6 +367,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Controller {
+            wall,
             scenario,
             run_id,
             spin_us,
@@ -261,21 +375,30 @@ fn run(cli: Cli) -> Result<(), Failure> {
             record,
         } => {
             let scn = load(&scenario)?;
-            let r = runner::pil_controller(&scn, &run_id, wait(spin_us), record.as_deref())
-                .map_err(|e| Failure(4, e))?;
+            let r = match wall.wall_clock()? {
+                Some(wc) => dfac::pil::controller(&scn, &run_id, &wc, record.as_deref()),
+                None => runner::pil_controller(&scn, &run_id, wait(spin_us), record.as_deref()),
+            }
+            .map_err(|e| Failure(4, e))?;
             println!(
                 "dfac controller: {} frames answered, command hash {}",
                 r.frames, r.command_hash
             );
+            if let Some(l) = &r.link {
+                let c = &l.sensors;
+                println!(
+                    "  sensor frames fresh {}, stale {}, missing {}, gap frames {}; safe-mode frames {}",
+                    c.fresh, c.stale, c.missing, c.gap_frames, l.safe
+                );
+            }
             if let Some(dir) = out {
                 let io = |e: anyhow::Error| Failure(3, e);
                 std::fs::create_dir_all(&dir)
                     .with_context(|| format!("creating {}", dir.display()))
                     .map_err(io)?;
-                let json = serde_json::json!({ "frames": r.frames, "command_hash": r.command_hash, "dfac_counters": r.counters, "timing": r.timing });
                 std::fs::write(
                     dir.join("controller.json"),
-                    serde_json::to_string_pretty(&json).unwrap_or_default() + "\n",
+                    serde_json::to_string_pretty(&r).unwrap_or_default() + "\n",
                 )
                 .context("writing controller.json")
                 .map_err(io)?;
@@ -284,10 +407,32 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Pil {
             scenario,
+            wall_clock,
+            timing,
+            start_delay_ms,
+            fifo,
+            plant_cpu,
+            controller_cpu,
+            drop_sensor_frames,
             spin_us,
             out,
             quiet,
-        } => pil(&scenario, spin_us, out, quiet),
+        } => {
+            let wall = if wall_clock {
+                timing.ns()?;
+                Some(PilWall {
+                    timing,
+                    start_delay_ms,
+                    fifo,
+                    plant_cpu,
+                    controller_cpu,
+                    drop_sensor_frames,
+                })
+            } else {
+                None
+            };
+            pil(&scenario, spin_us, wall, out, quiet)
+        }
     }
 }
 
@@ -303,6 +448,17 @@ enum Mode {
     Open,
     Closed,
     Remote(String, Wait),
+    WallClock(String, dfac::pil::WallClock),
+}
+
+/// `dfac pil --wall-clock` settings.
+struct PilWall {
+    timing: WallTiming,
+    start_delay_ms: u64,
+    fifo: Option<i32>,
+    plant_cpu: Option<usize>,
+    controller_cpu: Option<usize>,
+    drop_sensor_frames: Option<[u64; 2]>,
 }
 
 /// Run the plant with a law in this process (or answered by a controller process), write the
@@ -334,6 +490,10 @@ fn simulate(
             runner::pil_plant(scn, &opts, &run_id, w).map_err(|e| Failure(4, e))?,
             "pil_lockstep",
         ),
+        Mode::WallClock(run_id, wc) => (
+            dfac::pil::plant(scn, &opts, &run_id, &wc).map_err(|e| Failure(4, e))?,
+            "pil_wall_clock",
+        ),
     };
     let summary = dfac::report::write(scn, &outcome, &out_dir, mode).map_err(io)?;
     println!(
@@ -353,6 +513,19 @@ fn simulate(
         summary.welch.segments
     );
     println!("  command hash {}", summary.command_hash);
+    if let Some(l) = &summary.pil_link {
+        let c = &l.commands;
+        println!(
+            "  commands fresh {}, stale {}, missing {}, repeated {}, gap frames {}; end to end p50 {:.3} ms, max {:.3} ms",
+            c.fresh,
+            c.stale,
+            c.missing,
+            c.repeated,
+            c.gap_frames,
+            l.end_to_end.p50_ns as f64 / 1e6,
+            l.end_to_end.max_ns as f64 / 1e6
+        );
+    }
     let closed = mode != "open_loop";
     if closed {
         print!("{}", dfac::report::terminal_table(&summary));
@@ -375,6 +548,7 @@ fn simulate(
 fn pil(
     scenario: &ScenarioArgs,
     spin_us: u64,
+    wall: Option<PilWall>,
     out: Option<PathBuf>,
     quiet: bool,
 ) -> Result<(), Failure> {
@@ -402,6 +576,37 @@ fn pil(
                 .unwrap_or_default(),
         ]);
     }
+    // Wall clock: one epoch on CLOCK_MONOTONIC for both (the clock is host-wide).
+    let epoch = dfac_ipc::transport::mono_ns()
+        + wall
+            .as_ref()
+            .map_or(0, |w| w.start_delay_ms.saturating_mul(1_000_000));
+    let wall_args = |cpu: Option<usize>| -> Vec<String> {
+        let Some(w) = &wall else {
+            return Vec::new();
+        };
+        let mut a = vec![
+            "--epoch-ns".into(),
+            epoch.to_string(),
+            "--period-ms".into(),
+            w.timing.period_ms.to_string(),
+        ];
+        if let Some(o) = w.timing.offset_ms {
+            a.extend(["--offset-ms".into(), o.to_string()]);
+        }
+        if w.timing.mlock {
+            a.push("--mlock".into());
+        }
+        if let Some(p) = w.fifo {
+            a.extend(["--fifo".into(), p.to_string()]);
+        }
+        if let Some(c) = cpu {
+            a.extend(["--cpu".into(), c.to_string()]);
+        }
+        a
+    };
+    let mut controller_wall = wall_args(wall.as_ref().and_then(|w| w.controller_cpu));
+    let mut plant_wall = wall_args(wall.as_ref().and_then(|w| w.plant_cpu));
     let spawn = |role: &str, extra: &[String]| {
         std::process::Command::new(&exe)
             .arg(role)
@@ -412,16 +617,18 @@ fn pil(
             .with_context(|| format!("starting the {role} process"))
             .map_err(|e| Failure(3, e))
     };
-    let mut controller = spawn(
-        "controller",
-        &[
-            "--out".into(),
-            out_dir.display().to_string(),
-            "--record".into(),
-            out_dir.join("sensors.log").display().to_string(),
-        ],
-    )?;
-    let mut plant_args = vec!["--out".into(), out_dir.display().to_string()];
+    controller_wall.extend([
+        "--out".into(),
+        out_dir.display().to_string(),
+        "--record".into(),
+        out_dir.join("sensors.log").display().to_string(),
+    ]);
+    let mut controller = spawn("controller", &controller_wall)?;
+    if let Some([a, b]) = wall.as_ref().and_then(|w| w.drop_sensor_frames) {
+        plant_wall.extend(["--drop-sensor-frames".into(), format!("{a}..{b}")]);
+    }
+    let mut plant_args = std::mem::take(&mut plant_wall);
+    plant_args.extend(["--out".into(), out_dir.display().to_string()]);
     if quiet {
         plant_args.push("--quiet".into());
     }
@@ -434,6 +641,10 @@ fn pil(
         .wait()
         .context("waiting for the controller")
         .map_err(|e| Failure(3, e))?;
+    // One report: the controller's part appended to the plant's.
+    if let (Some(0 | 1), Some(0)) = (p.code(), c.code()) {
+        merge_controller_report(&out_dir).map_err(|e| Failure(3, e))?;
+    }
     match (p.code(), c.code()) {
         (Some(0), Some(0)) => Ok(()),
         (Some(1), Some(0)) => Err(Failure(1, anyhow::anyhow!("TABLE 1 not met (see report.md)"))),
@@ -442,6 +653,20 @@ fn pil(
             anyhow::anyhow!("PIL processes ended with plant {pc:?}, controller {cc:?} (see their messages above)"),
         )),
     }
+}
+
+/// Append the controller's `controller.json` to the plant's `report.md`.
+fn merge_controller_report(dir: &std::path::Path) -> anyhow::Result<()> {
+    let path = dir.join("controller.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let c: dfac::pil::ControllerOutcome =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let report = dir.join("report.md");
+    let mut md = std::fs::read_to_string(&report)
+        .with_context(|| format!("reading {}", report.display()))?;
+    md.push_str(&dfac::pil::controller_section(&c));
+    std::fs::write(&report, md).with_context(|| format!("writing {}", report.display()))
 }
 
 fn main() -> ExitCode {

@@ -1,14 +1,16 @@
 //! Record and replay of a controller's inputs, for V&V: the controller of a PIL run writes
-//! every sensor frame it received together with the command it answered; `dfac replay` feeds
-//! the frames to a fresh DFAC built from the scenario stored in the log and checks that the
-//! commands come out bit for bit the same, printing the first difference if any.
+//! one record per frame it answered: what the DFAC was given and the command it sent; `dfac
+//! replay` feeds the same inputs to a fresh DFAC built from the scenario stored in the log and
+//! checks that the commands come out bit for bit the same, printing the first difference if
+//! any. A wall-clock run's records also say how each frame was answered ([`Kind`]): on the
+//! sensor frame received, on a predicted frame (none arrived in time), or in safe mode.
 //!
-//! Format (little-endian): magic `DFACLOG1`, u32 version (1), u32 sensor-frame size, u32
+//! Format (little-endian): magic `DFACLOG1`, u32 version (2), u32 sensor-frame size, u32
 //! command-frame size, u32 fingerprint length + the frame fingerprint (`dfac_ipc::
 //! FRAMES_FINGERPRINT`), u32 scenario length + the resolved scenario TOML; then one record per
-//! frame: sensor frame bytes, command frame bytes, FNV-1a 64 of both. A corrupted or truncated
-//! log is reported with the byte offset of the first bad record; the records before it are
-//! still replayed.
+//! frame: u64 kind, sensor frame bytes, command frame bytes, FNV-1a 64 of the three. A
+//! corrupted or truncated log is reported with the byte offset of the first bad record; the
+//! records before it are still replayed.
 
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
@@ -19,10 +21,46 @@ use anyhow::Context;
 use dfac_ipc::{AsBytes, CommandFrame, SensorFrame, FRAMES_FINGERPRINT};
 
 const MAGIC: &[u8; 8] = b"DFACLOG1";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 const S: usize = core::mem::size_of::<SensorFrame>();
 const C: usize = core::mem::size_of::<CommandFrame>();
-const RECORD: usize = S + C + 8;
+/// Bytes per record: kind, sensor frame, command frame, checksum.
+pub const RECORD: usize = 8 + S + C + 8;
+
+/// How the controller answered a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// The DFAC stepped on the sensor frame received.
+    Measured = 0,
+    /// No sensor frame arrived in time: the DFAC stepped on an empty frame (no valid
+    /// measurement: the embedded model predicts, eq. 15-19 without the noise estimate).
+    Predicted = 1,
+    /// Safe mode: the command is [`dfac_tasks::Dfac::safe_command`], the DFAC did not step.
+    Safe = 2,
+}
+
+impl Kind {
+    fn from_u64(v: u64) -> Option<Self> {
+        match v {
+            0 => Some(Self::Measured),
+            1 => Some(Self::Predicted),
+            2 => Some(Self::Safe),
+            _ => None,
+        }
+    }
+}
+
+/// One record: how the frame was answered, the DFAC's input (for a safe-mode frame an empty
+/// frame with its number and time), and the command sent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Record {
+    /// How.
+    pub kind: Kind,
+    /// The input.
+    pub sensors: SensorFrame,
+    /// The command.
+    pub command: CommandFrame,
+}
 
 fn fnv(parts: &[&[u8]]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -58,12 +96,23 @@ impl Recorder {
         Ok(Self { out })
     }
 
-    /// Append one frame.
+    /// Append one frame answered on the sensor frame received.
     pub fn record(&mut self, s: &SensorFrame, c: &CommandFrame) -> anyhow::Result<()> {
-        self.out.write_all(s.as_bytes())?;
-        self.out.write_all(c.as_bytes())?;
-        self.out
-            .write_all(&fnv(&[s.as_bytes(), c.as_bytes()]).to_le_bytes())?;
+        self.write(&Record {
+            kind: Kind::Measured,
+            sensors: *s,
+            command: *c,
+        })
+    }
+
+    /// Append one record.
+    pub fn write(&mut self, r: &Record) -> anyhow::Result<()> {
+        let kind = (r.kind as u64).to_le_bytes();
+        let (s, c) = (r.sensors.as_bytes(), r.command.as_bytes());
+        self.out.write_all(&kind)?;
+        self.out.write_all(s)?;
+        self.out.write_all(c)?;
+        self.out.write_all(&fnv(&[&kind, s, c]).to_le_bytes())?;
         Ok(())
     }
 
@@ -93,7 +142,7 @@ pub struct Log {
     /// Resolved scenario TOML of the recorded run.
     pub scenario: String,
     /// Valid records, in order.
-    pub records: Vec<(SensorFrame, CommandFrame)>,
+    pub records: Vec<Record>,
     /// First defect: (byte offset, what).
     pub defect: Option<(usize, String)>,
 }
@@ -172,15 +221,22 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
             break;
         }
         let r = &bytes[off..off + RECORD];
-        let sum = u64::from_le_bytes(r[S + C..].try_into().expect("8 bytes"));
-        if sum != fnv(&[&r[..S], &r[S..S + C]]) {
+        let (kind, s, c) = (&r[..8], &r[8..8 + S], &r[8 + S..8 + S + C]);
+        let sum = u64::from_le_bytes(r[8 + S + C..].try_into().expect("8 bytes"));
+        if sum != fnv(&[kind, s, c]) {
             defect = Some((off, format!("record {k}: checksum mismatch (corrupted)")));
             break;
         }
-        records.push((
-            frame::<SensorFrame>(&r[..S]),
-            frame::<CommandFrame>(&r[S..S + C]),
-        ));
+        let kind_value = u64::from_le_bytes(kind.try_into().expect("8 bytes"));
+        let Some(kind) = Kind::from_u64(kind_value) else {
+            defect = Some((off, format!("record {k}: unknown kind {kind_value}")));
+            break;
+        };
+        records.push(Record {
+            kind,
+            sensors: frame::<SensorFrame>(s),
+            command: frame::<CommandFrame>(c),
+        });
         off += RECORD;
     }
     Ok(Log {
@@ -240,8 +296,12 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
             .context("the scenario stored in the log")?;
     let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config()?)?;
     let mut first_difference = None;
-    for (s, recorded) in &log.records {
-        let c = dfac.step(s);
+    for r in &log.records {
+        let (s, recorded) = (&r.sensors, &r.command);
+        let c = match r.kind {
+            Kind::Measured | Kind::Predicted => dfac.step(s),
+            Kind::Safe => dfac.safe_command(s.frame, s.time),
+        };
         if c.as_bytes() != recorded.as_bytes() && first_difference.is_none() {
             first_difference = Some((s.frame, diff(recorded, &c)));
         }
@@ -251,4 +311,78 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
         first_difference,
         defect: log.defect,
     })
+}
+
+/// A [`Recorder`] on a thread of its own, fed through a bounded lock-free queue: the real-time
+/// thread only pushes (no I/O, no allocation, never blocks). A full queue drops the record and
+/// counts it; a log with drops does not replay completely, and the run says so.
+pub struct BackgroundRecorder {
+    queue: std::sync::Arc<crossbeam_queue::ArrayQueue<Record>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<anyhow::Result<()>>>,
+    dropped: u64,
+}
+
+impl BackgroundRecorder {
+    /// Records the queue can hold (400 s at 10 Hz; the writer drains it every 10 ms).
+    pub const CAPACITY: usize = 4096;
+
+    /// Start writing `path` with its header.
+    pub fn create(path: &Path, scenario_toml: &str) -> anyhow::Result<Self> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::Arc;
+        let mut rec = Recorder::create(path, scenario_toml)?;
+        let queue = Arc::new(crossbeam_queue::ArrayQueue::new(Self::CAPACITY));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (q, st) = (queue.clone(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || -> anyhow::Result<()> {
+                loop {
+                    let stopping = st.load(Ordering::Acquire);
+                    while let Some(r) = q.pop() {
+                        rec.write(&r)?;
+                    }
+                    if stopping {
+                        return rec.finish();
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+            })
+            .context("starting the recorder thread")?;
+        Ok(Self {
+            queue,
+            stop,
+            thread: Some(thread),
+            dropped: 0,
+        })
+    }
+
+    /// Queue one record (never blocks).
+    #[inline]
+    pub fn push(&mut self, r: Record) {
+        if self.queue.push(r).is_err() {
+            self.dropped += 1;
+        }
+    }
+
+    /// Write what is queued, close the log; returns the records dropped.
+    pub fn finish(mut self) -> anyhow::Result<u64> {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(r)) => r.context("writing the log")?,
+            Some(Err(_)) => anyhow::bail!("the recorder thread panicked"),
+            None => {}
+        }
+        Ok(self.dropped)
+    }
+}
+
+impl Drop for BackgroundRecorder {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }

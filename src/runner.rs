@@ -13,7 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use dfac_executive::{Config, CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
-use dfac_ipc::transport::{ControllerSide, PlantSide, Wait};
+use dfac_ipc::transport::{ControllerSide, Link, PlantSide, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
@@ -53,8 +53,11 @@ pub struct RunOutcome {
     /// DFAC counters (closed loop).
     pub counters: Option<DfacCounters>,
     /// The executive's timing evidence of the control task (host execution times; lockstep
-    /// releases, so release latency is zero by construction).
+    /// releases, so release latency is zero by construction), or of the plant task in a
+    /// wall-clock PIL run.
     pub timing: TimingReport,
+    /// The plant's view of the link in a wall-clock PIL run.
+    pub link: Option<crate::pil::PlantLink>,
 }
 
 /// The executive of a lockstep run: one control task at period 1 on the lockstep clock. Wall
@@ -85,7 +88,7 @@ struct Bus {
 }
 
 /// The DFAC's hygiene and saturation counters, for `summary.json`.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Serialize, serde::Deserialize, PartialEq, Eq)]
 #[allow(missing_docs)]
 pub struct DfacCounters {
     pub grad_linear_rejected: u32,
@@ -199,7 +202,8 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         }
         Mode::Open => Law::Open(OpenLoop::new(ita_thrust_n)),
         Mode::Remote(run_id, wait) => {
-            let side = PlantSide::plant(run_id).context("opening the plant's iceoryx2 services")?;
+            let side = PlantSide::plant(run_id, Link::Lockstep)
+                .context("opening the plant's iceoryx2 services")?;
             side.connect(GIVE_UP)
                 .context("waiting for the controller process")?;
             Law::Remote(Box::new(side), wait)
@@ -273,6 +277,7 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         command_hash,
         telemetry_hash,
         columns,
+        link: None,
     })
 }
 
@@ -311,19 +316,6 @@ pub fn default_out_dir(scn: &Scenario) -> PathBuf {
     ))
 }
 
-/// What the controller process of a lockstep PIL run did.
-#[derive(Debug)]
-pub struct ControllerOutcome {
-    /// Frames answered.
-    pub frames: u64,
-    /// SHA-256 of the command stream it sent.
-    pub command_hash: String,
-    /// Its executive's timing evidence.
-    pub timing: TimingReport,
-    /// DFAC counters.
-    pub counters: DfacCounters,
-}
-
 /// The controller process of a lockstep PIL run `run_id`: the DFAC on the executive (lockstep
 /// clock, released by each sensor frame), answering `scn.frames()` frames.
 ///
@@ -334,15 +326,15 @@ pub fn pil_controller(
     run_id: &str,
     wait: Wait,
     record: Option<&Path>,
-) -> anyhow::Result<ControllerOutcome> {
+) -> anyhow::Result<crate::pil::ControllerOutcome> {
     let mut recorder = match record {
         Some(p) => Some(crate::replay::Recorder::create(p, &scn.to_toml())?),
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
     let mut dfac = Dfac::new(&cfg).context("building the DFAC")?;
-    let side =
-        ControllerSide::controller(run_id).context("opening the controller's iceoryx2 services")?;
+    let side = ControllerSide::controller(run_id, Link::Lockstep)
+        .context("opening the controller's iceoryx2 services")?;
     side.connect(GIVE_UP)
         .context("waiting for the plant process")?;
     let mut bus = Bus {
@@ -378,10 +370,11 @@ pub fn pil_controller(
     let timing = exec.report(50);
     drop(exec);
     let (command_hash, _) = hashes.finish();
-    Ok(ControllerOutcome {
+    Ok(crate::pil::ControllerOutcome {
         frames: n,
         command_hash,
         timing,
         counters: DfacCounters::from(dfac.counters()),
+        link: None,
     })
 }

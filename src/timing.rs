@@ -887,7 +887,8 @@ fn outcome(o: &RtOutcome) -> String {
     }
 }
 
-fn dist_row(name: &str, d: &Distribution) -> String {
+/// One markdown table row of a distribution, in us.
+pub fn dist_row(name: &str, d: &Distribution) -> String {
     format!(
         "| {name} | {} | {} | {} | {} | {} | {} | {:.2} |\n",
         d.count,

@@ -725,17 +725,27 @@ mod pil {
     }
 
     /// Start a PIL pair on its own run id, SIGKILL `victim` ("plant" or "controller") after
-    /// 0.7 s, and assert that the survivor exits 4 naming the dead peer, within 300 ms: one
-    /// 50 ms deadline plus the registry check, well within three 100 ms frames.
-    fn kill_and_watch(victim: &str) {
-        let dir = temp_dir(&format!("kill-{victim}"));
-        let run_id = format!("kill{victim}-{}", std::process::id());
+    /// 0.7 s of frames, and assert that the survivor exits 4 naming the dead peer, within
+    /// 300 ms (three 100 ms frames): in lockstep one 50 ms deadline plus the registry check;
+    /// on the wall clock the 10 ms liveness watch plus at most one frame to the next release.
+    /// Returns the folder (with the controller's log when the plant was the victim).
+    fn kill_and_watch(victim: &str, wall_clock: bool) -> std::path::PathBuf {
+        let mode = if wall_clock { "wall" } else { "lockstep" };
+        let dir = temp_dir(&format!("kill-{victim}-{mode}"));
+        let run_id = format!("kill{victim}{mode}-{}", std::process::id());
+        let lead = Duration::from_millis(if wall_clock { 500 } else { 0 });
+        let epoch = (dfac_ipc::transport::mono_ns() + lead.as_nanos() as u64).to_string();
         let start = |role: &str, watched: bool| {
             let mut c = dfac();
             c.args([role, "--run-id", &run_id, "--duration", "21600"]);
+            if wall_clock {
+                c.args(["--epoch-ns", &epoch]);
+            }
             if role == "plant" {
                 c.args(["--quiet", "--telemetry-every", "0", "--out"])
                     .arg(dir.join("p"));
+            } else {
+                c.arg("--record").arg(dir.join("sensors.log"));
             }
             c.stdout(Stdio::null())
                 .stderr(if watched {
@@ -753,7 +763,7 @@ mod pil {
         };
         let mut survivor = start(survivor_role, true);
         let mut doomed = start(victim, false);
-        std::thread::sleep(Duration::from_millis(700));
+        std::thread::sleep(lead + Duration::from_millis(700));
         doomed.kill().unwrap(); // SIGKILL
         let killed = Instant::now();
         doomed.wait().unwrap();
@@ -768,6 +778,7 @@ mod pil {
             std::thread::sleep(Duration::from_millis(5));
         };
         let detected = killed.elapsed();
+        eprintln!("{mode}: {survivor_role} detected the killed {victim} in {detected:?}");
         let mut err = String::new();
         std::io::Read::read_to_string(survivor.stderr.as_mut().unwrap(), &mut err).unwrap();
         assert_eq!(status.code(), Some(4), "{err}");
@@ -776,23 +787,178 @@ mod pil {
             detected < Duration::from_millis(300),
             "detected after {detected:?}"
         );
-        std::fs::remove_dir_all(dir).ok();
+        if wall_clock && victim == "plant" {
+            assert!(err.contains("safe mode from frame"), "{err}");
+        }
+        dir
     }
 
     #[test]
     fn controller_detects_a_killed_plant_and_exits_non_zero() {
-        kill_and_watch("plant");
+        let dir = kill_and_watch("plant", false);
+        std::fs::remove_dir_all(dir).ok();
     }
 
     #[test]
     fn plant_detects_a_killed_controller_and_exits_non_zero() {
-        kill_and_watch("controller");
+        let dir = kill_and_watch("controller", false);
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn wall_clock_controller_enters_safe_mode_on_a_killed_plant() {
+        let dir = kill_and_watch("plant", true);
+        // The log ends with the safe-mode command: ITA at the last DFAC thrust, MTAs zero.
+        let log = dfac::replay::read(&dir.join("sensors.log")).unwrap();
+        assert!(log.defect.is_none(), "{:?}", log.defect);
+        let (last, before) = match log.records.as_slice() {
+            [.., b, l] => (l, b),
+            r => panic!("only {} records", r.len()),
+        };
+        assert_eq!(last.kind, dfac::replay::Kind::Safe);
+        assert_eq!(last.command.mode, dfac_ipc::mode::SAFE);
+        assert_eq!(last.command.mta_thrust, [0.0; dfac_ipc::N_MTA]);
+        assert_eq!(last.command.ita_thrust, before.command.ita_thrust);
+        assert!(before.command.ita_thrust > 0.0);
+        // Killed after ~7 frames of 100 ms: it was flying, not starting.
+        assert!(log.records.len() >= 5, "{} records", log.records.len());
+        let r = dfac::replay::replay(&dir.join("sensors.log")).unwrap();
+        assert!(r.first_difference.is_none(), "{r:?}");
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn wall_clock_plant_detects_a_killed_controller() {
+        let dir = kill_and_watch("controller", true);
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    fn summary(dir: &std::path::Path, file: &str) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(file)).unwrap()).unwrap()
+    }
+
+    /// Wall-clock PIL at 50 ms frames (25 ms controller offset), 60 frames: nominal, a 2-frame
+    /// sensor-link loss (the DFAC predicts through it) and a 4-frame loss (safe mode from the
+    /// third missing frame, latched). All three at once, with the in-process reference.
+    #[test]
+    fn wall_clock_pil_matches_lockstep_when_on_time_and_replays_every_fault_exactly() {
+        let dir = temp_dir("wall");
+        let start = |name: &str, drop: Option<&str>| {
+            let mut c = dfac();
+            c.args([
+                "pil",
+                "--wall-clock",
+                "--period-ms",
+                "50",
+                "--start-delay-ms",
+                "500",
+                "--duration",
+                "6",
+                "--quiet",
+                "--out",
+            ])
+            .arg(dir.join(name));
+            if let Some(d) = drop {
+                c.args(["--drop-sensor-frames", d]);
+            }
+            c.stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let runs = [
+            ("nominal", None),
+            ("drop2", Some("20..21")),
+            ("drop4", Some("30..33")),
+        ];
+        let children: Vec<_> = runs.iter().map(|(n, d)| (n, start(n, *d))).collect();
+        let o = dfac()
+            .args([
+                "run",
+                "--duration",
+                "6",
+                "--quiet",
+                "--telemetry-every",
+                "0",
+            ])
+            .arg("--out")
+            .arg(dir.join("run"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1)); // 6 s: transient only, TABLE 1 not met
+        for (name, child) in children {
+            let o = child.wait_with_output().unwrap();
+            assert_eq!(
+                o.status.code(),
+                Some(1),
+                "{name}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let r = dfac::replay::replay(&dir.join(name).join("sensors.log")).unwrap();
+            assert_eq!(r.frames, 60, "{name}");
+            assert!(
+                r.first_difference.is_none() && r.defect.is_none(),
+                "{name}: {r:?}"
+            );
+        }
+        // Nominal: every frame on time (25 ms of slack per frame), so the command stream is
+        // the lockstep one, bit for bit.
+        let s = summary(&dir.join("nominal"), "summary.json");
+        let link = &s["pil_link"]["commands"];
+        assert_eq!(link["fresh"], 60, "{link}");
+        assert_eq!(hash(&dir.join("nominal")), hash(&dir.join("run")));
+        let e2e = s["pil_link"]["end_to_end"]["p50_ns"].as_u64().unwrap();
+        // Applied at the plant's next release: one 50 ms frame after the sample.
+        assert!((49_000_000..51_000_000).contains(&e2e), "{e2e}");
+        let report = std::fs::read_to_string(dir.join("nominal").join("report.md")).unwrap();
+        assert!(
+            report.contains("## Wall-clock PIL link") && report.contains("## Controller process")
+        );
+
+        // Two frames lost: predicted, then measured again; the plant got every command.
+        let c = summary(&dir.join("drop2"), "controller.json");
+        let l = &c["link"];
+        assert_eq!(
+            (l["sensors"]["missing"].as_u64(), l["predicted"].as_u64()),
+            (Some(2), Some(2)),
+            "{l}"
+        );
+        assert_eq!(
+            (l["measured"].as_u64(), l["safe"].as_u64()),
+            (Some(58), Some(0)),
+            "{l}"
+        );
+        assert_ne!(hash(&dir.join("drop2")), hash(&dir.join("run")));
+        let log = dfac::replay::read(&dir.join("drop2").join("sensors.log")).unwrap();
+        let kinds: Vec<_> = log.records[19..23].iter().map(|r| r.kind).collect();
+        use dfac::replay::Kind::{Measured, Predicted};
+        assert_eq!(kinds, [Measured, Predicted, Predicted, Measured]);
+
+        // Four frames lost: safe mode from frame 32 (third missing) to the end.
+        let c = summary(&dir.join("drop4"), "controller.json");
+        let l = &c["link"];
+        assert_eq!(l["safe_from_frame"], 32, "{l}");
+        assert_eq!(
+            (l["predicted"].as_u64(), l["safe"].as_u64()),
+            (Some(2), Some(28)),
+            "{l}"
+        );
+        let log = dfac::replay::read(&dir.join("drop4").join("sensors.log")).unwrap();
+        let ita = log.records[31].command.ita_thrust;
+        for r in &log.records[32..] {
+            assert_eq!(r.kind, dfac::replay::Kind::Safe);
+            assert_eq!(
+                (r.command.ita_thrust, r.command.mta_thrust),
+                (ita, [0.0; 8])
+            );
+        }
+        std::fs::remove_dir_all(dir).ok();
     }
 }
 
 mod replay {
     use super::common::temp_dir;
-    use dfac::replay::{read, replay, Recorder};
+    use dfac::replay::{read, replay, Recorder, RECORD};
     use dfac::scenario::Scenario;
     use std::process::Command;
 
@@ -816,15 +982,15 @@ mod replay {
         assert!(r.first_difference.is_none() && r.defect.is_none(), "{r:?}");
 
         let bytes = std::fs::read(&log).unwrap();
-        let header = bytes.len() - 1200 * 264;
+        let header = bytes.len() - 1200 * RECORD;
         // One flipped bit in record 600: the 600 records before it still replay.
         let mut bad = bytes.clone();
-        bad[header + 600 * 264 + 17] ^= 0x10;
+        bad[header + 600 * RECORD + 17] ^= 0x10;
         std::fs::write(dir.join("bad.log"), &bad).unwrap();
         let r = replay(&dir.join("bad.log")).unwrap();
         assert_eq!(r.frames, 600);
         let (off, what) = r.defect.unwrap();
-        assert_eq!(off, header + 600 * 264);
+        assert_eq!(off, header + 600 * RECORD);
         assert!(
             what.contains("record 600") && what.contains("checksum"),
             "{what}"
@@ -833,7 +999,7 @@ mod replay {
         std::fs::write(dir.join("trunc.log"), &bytes[..bytes.len() - 100]).unwrap();
         let r = replay(&dir.join("trunc.log")).unwrap();
         assert_eq!(r.frames, 1199);
-        assert_eq!(r.defect.unwrap().0, header + 1199 * 264);
+        assert_eq!(r.defect.unwrap().0, header + 1199 * RECORD);
         // A damaged header is refused outright, naming the offset.
         std::fs::write(dir.join("magic.log"), b"NOTALOG!").unwrap();
         let e = read(&dir.join("magic.log")).err().unwrap().to_string();

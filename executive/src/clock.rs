@@ -69,6 +69,7 @@ impl Clock for Lockstep {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Monotonic {
     t0: u64,
+    epoch: Option<u64>,
 }
 
 impl Monotonic {
@@ -76,11 +77,27 @@ impl Monotonic {
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// A monotonic clock whose time zero is `epoch_ns` on `CLOCK_MONOTONIC` (see [`mono_ns`]),
+    /// shared by every process of the host: executives in two processes given the same epoch
+    /// release their frames against one time line (a processor-in-the-loop pair). Before the
+    /// epoch, `now` is 0 and the first release waits for it.
+    pub fn at_epoch(epoch_ns: u64) -> Self {
+        Self {
+            t0: epoch_ns,
+            epoch: Some(epoch_ns),
+        }
+    }
+
+    /// Time zero on `CLOCK_MONOTONIC`, ns (valid once started).
+    pub fn t0_ns(&self) -> u64 {
+        self.t0
+    }
 }
 
 impl Clock for Monotonic {
     fn start(&mut self) {
-        self.t0 = mono_ns();
+        self.t0 = self.epoch.unwrap_or_else(mono_ns);
     }
     fn wait_until(&mut self, release_ns: u64) -> u64 {
         let target = self.t0 + release_ns;
@@ -151,6 +168,19 @@ mod tests {
         // A release in the past returns at once.
         let t = c.now();
         assert!(c.wait_until(0) >= t);
+    }
+
+    #[test]
+    fn clocks_on_one_epoch_share_releases() {
+        let epoch = mono_ns() + 5_000_000;
+        let (mut a, mut b) = (Monotonic::at_epoch(epoch), Monotonic::at_epoch(epoch));
+        a.start();
+        b.start();
+        assert_eq!(a.now(), 0, "before the epoch");
+        let woke = a.wait_until(1_000_000);
+        // Woke after epoch + 1 ms on the shared time line, and b agrees on where that is.
+        assert!(mono_ns() >= epoch + 1_000_000 && woke >= 1_000_000);
+        assert!(b.now() >= woke && a.t0_ns() == epoch);
     }
 
     #[test]

@@ -68,6 +68,19 @@ pub struct CommandFrame {
     pub health: u32,
 }
 
+/// Wire metadata of a frame in flight, carried as the iceoryx2 user header (outside the
+/// payload, so command hashes and replay logs never see it). Times are `CLOCK_MONOTONIC`
+/// nanoseconds, one time base for every process of a host.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Stamp {
+    /// When the data was sampled: for a sensor frame the plant's wake-up for frame i; a
+    /// command echoes the origin of the sensor frame it answers (0 = none: a predicted frame).
+    pub origin_ns: u64,
+    /// When this frame was published.
+    pub sent_ns: u64,
+}
+
 /// Truth from the plant for verification; the controller never sees it.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -143,6 +156,7 @@ macro_rules! pod {
 // Sizes are the sums of the field sizes: any padding would make them larger.
 pod!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32);
 pod!(CommandFrame, 8 + 8 + 8 + 8 * N_MTA + 4 + 4);
+pod!(Stamp, 16);
 pod!(
     TruthFrame,
     8 + 8 + 24 + 24 + 32 + 24 * 8 + 8 * 4 + 8 * N_MTA

@@ -2,11 +2,21 @@
 //! frames, an event service per direction for wake-ups).
 //!
 //! Services live under a per-run prefix, `dfac/<run>/sensors` and `dfac/<run>/commands`, so
-//! parallel runs and tests never cross-talk. Settings are chosen for lockstep, where at most
-//! one frame is in flight: no history (a late subscriber gets nothing stale), a subscriber
-//! buffer of 2, and no safe overflow (a full buffer never overwrites a frame: the publisher's
-//! back-pressure handler fails the send instead, and a send that reached no subscriber is an
-//! error too: iceoryx2 returns `Ok(0)` then, it does not fail by itself).
+//! parallel runs and tests never cross-talk. Both sides of a run open them with the same
+//! [`Link`]; a side opened with the other link is refused at connect (the overflow settings
+//! differ). No history in either link: a late subscriber gets nothing stale.
+//!
+//! * [`Link::Lockstep`]: at most one frame is in flight. A subscriber buffer of 2 and no safe
+//!   overflow: a frame is never overwritten; the publisher's back-pressure handler fails the
+//!   send after 100 ms instead, and a send that reached no subscriber is an error too
+//!   (iceoryx2 returns `Ok(0)` then, it does not fail by itself).
+//! * [`Link::WallClock`]: each side runs on its own clock and reads the newest frame at its
+//!   release ([`Side::drain`]). Buffer 2 with safe overflow: a reader that stalls never blocks
+//!   the writer; the oldest frame is overwritten, and the loss shows as a gap in the frame
+//!   numbers, which the reader counts.
+//!
+//! Every frame carries a [`Stamp`] user header (sample time, publish time, `CLOCK_MONOTONIC`)
+//! for the end-to-end latency, outside the payload.
 //!
 //! Frame types carry explicit type names with a fingerprint of `frames.rs` (see `build.rs`),
 //! so a peer built from different frame definitions is refused when it opens the service,
@@ -14,11 +24,14 @@
 //!
 //! A waiting side spins for a configurable time, then blocks on the event with a deadline.
 //! When the deadline passes without a frame it asks iceoryx2's node registry whether the
-//! peer's node is alive (its liveness is a file lock, released when the process dies).
+//! peer's node is alive (its liveness is a file lock, released when the process dies). A
+//! wall-clock side, which never waits, runs that check on a [`PeerWatch`] thread instead, so
+//! its real-time thread does no file-system I/O.
 //! iceoryx2 ports are not `Send`: a [`Side`] lives on the thread that created it.
 
 use core::fmt::Debug;
-use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
@@ -32,7 +45,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::port_factory::PortFactory as _;
 
-use crate::{CommandFrame, SensorFrame, TruthFrame};
+use crate::{CommandFrame, SensorFrame, Stamp, TruthFrame};
 
 type Srv = ipc::Service;
 
@@ -47,6 +60,12 @@ unsafe impl ZeroCopySend for SensorFrame {
 unsafe impl ZeroCopySend for CommandFrame {
     unsafe fn type_name() -> &'static str {
         concat!("dfac::CommandFrame/v1#", env!("DFAC_FRAMES_FP"))
+    }
+}
+// SAFETY: as for SensorFrame (two u64).
+unsafe impl ZeroCopySend for Stamp {
+    unsafe fn type_name() -> &'static str {
+        concat!("dfac::Stamp/v1#", env!("DFAC_FRAMES_FP"))
     }
 }
 // SAFETY: as for SensorFrame.
@@ -130,6 +149,48 @@ pub struct Wait {
     pub deadline: Duration,
 }
 
+/// How the two sides are coupled in time (service settings follow from it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Link {
+    /// One frame in flight, never overwritten: the sides alternate.
+    Lockstep,
+    /// Each side on its own clock, reading the newest frame; overwrite rather than block.
+    WallClock,
+}
+
+/// A frame received, with its wire stamp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Received<T> {
+    /// The frame.
+    pub frame: T,
+    /// Its stamp.
+    pub stamp: Stamp,
+    /// `CLOCK_MONOTONIC` when this side took it, ns.
+    pub taken_ns: u64,
+}
+
+/// What [`Side::drain`] found: the newest frame and how many older ones it passed over.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Drained<T> {
+    /// The newest frame waiting, if any.
+    pub newest: Option<Received<T>>,
+    /// Frames taken in the same drain before the newest (arrived since the last drain but
+    /// superseded).
+    pub superseded: u32,
+}
+
+/// `CLOCK_MONOTONIC` now, ns (the time base of [`Stamp`]).
+pub fn mono_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux, and
+    // on failure `ts` stays zero (never uninitialised).
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// Which process this is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
@@ -167,10 +228,10 @@ where
     In: Debug + ZeroCopySend + Copy + 'static,
 {
     node: Node<Srv>,
-    out_service: PortFactory<Srv, Out, ()>,
-    in_service: PortFactory<Srv, In, ()>,
-    publisher: Publisher<Srv, Out, ()>,
-    subscriber: Subscriber<Srv, In, ()>,
+    out_service: PortFactory<Srv, Out, Stamp>,
+    in_service: PortFactory<Srv, In, Stamp>,
+    publisher: Publisher<Srv, Out, Stamp>,
+    subscriber: Subscriber<Srv, In, Stamp>,
     notifier: Notifier<Srv>,
     listener: Listener<Srv>,
     out_name: String,
@@ -185,15 +246,15 @@ pub type ControllerSide = Side<CommandFrame, SensorFrame>;
 
 impl PlantSide {
     /// Open the plant's end of run `run`.
-    pub fn plant(run: &str) -> Result<Self, TransportError> {
-        Side::open(run, Role::Plant)
+    pub fn plant(run: &str, link: Link) -> Result<Self, TransportError> {
+        Side::open(run, Role::Plant, link)
     }
 }
 
 impl ControllerSide {
     /// Open the controller's end of run `run`.
-    pub fn controller(run: &str) -> Result<Self, TransportError> {
-        Side::open(run, Role::Controller)
+    pub fn controller(run: &str, link: Link) -> Result<Self, TransportError> {
+        Side::open(run, Role::Controller, link)
     }
 }
 
@@ -202,7 +263,7 @@ where
     Out: Debug + ZeroCopySend + Copy + 'static,
     In: Debug + ZeroCopySend + Copy + 'static,
 {
-    fn open(run: &str, role: Role) -> Result<Self, TransportError> {
+    fn open(run: &str, role: Role, link: Link) -> Result<Self, TransportError> {
         let (me, peer, out_dir, in_dir) = match role {
             Role::Plant => ("plant", "controller", "sensors", "commands"),
             Role::Controller => ("controller", "plant", "commands", "sensors"),
@@ -222,8 +283,9 @@ where
         let _ = node.try_cleanup_dead_nodes();
         let out_name = format!("dfac/{run}/{out_dir}");
         let in_name = format!("dfac/{run}/{in_dir}");
-        let out_service = Self::pubsub::<Out>(&node, &out_name)?;
-        let in_service = Self::pubsub::<In>(&node, &in_name)?;
+        let overflow = link == Link::WallClock;
+        let out_service = Self::pubsub::<Out>(&node, &out_name, overflow)?;
+        let in_service = Self::pubsub::<In>(&node, &in_name, overflow)?;
         let out_events = Self::events(&node, &out_name)?;
         let in_events = Self::events(&node, &in_name)?;
         let publisher = out_service
@@ -271,12 +333,14 @@ where
     fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
         node: &Node<Srv>,
         name: &str,
-    ) -> Result<PortFactory<Srv, T, ()>, TransportError> {
+        safe_overflow: bool,
+    ) -> Result<PortFactory<Srv, T, Stamp>, TransportError> {
         node.service_builder(&service_name(name)?)
             .publish_subscribe::<T>()
+            .user_header::<Stamp>()
             .history_size(0)
             .subscriber_max_buffer_size(2)
-            .enable_safe_overflow(false)
+            .enable_safe_overflow(safe_overflow)
             .subscriber_max_borrowed_samples(1)
             .max_publishers(1)
             .max_subscribers(2)
@@ -326,11 +390,25 @@ where
 
     /// Publish one frame and wake the peer. A frame that reached no subscriber is an error.
     pub fn send(&self, frame: &Out) -> Result<(), TransportError> {
+        self.send_from(frame, 0)
+    }
+
+    /// [`Side::send`] with the sample time `origin_ns` in the frame's [`Stamp`] (the publish
+    /// time is stamped here).
+    pub fn send_from(&self, frame: &Out, origin_ns: u64) -> Result<(), TransportError> {
         let err = |reason: String| TransportError::Send {
             service: self.out_name.clone(),
             reason,
         };
-        match self.publisher.send_copy(*frame) {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("{e:?}")))?;
+        *sample.user_header_mut() = Stamp {
+            origin_ns,
+            sent_ns: mono_ns(),
+        };
+        match sample.write_payload(*frame).send() {
             Ok(0) => Err(err(
                 "reached no subscriber (peer not connected or gone)".into()
             )),
@@ -344,9 +422,13 @@ where
         }
     }
 
-    fn try_receive(&self) -> Result<Option<In>, TransportError> {
+    fn try_receive(&self) -> Result<Option<Received<In>>, TransportError> {
         match self.subscriber.receive() {
-            Ok(Some(s)) => Ok(Some(*s.payload())),
+            Ok(Some(s)) => Ok(Some(Received {
+                frame: *s.payload(),
+                stamp: *s.user_header(),
+                taken_ns: mono_ns(),
+            })),
             Ok(None) => Ok(None),
             Err(e) => Err(TransportError::Receive {
                 service: self.in_name.clone(),
@@ -359,6 +441,29 @@ where
     /// with nothing, a dead or vanished peer is an error, a live one is waited for until
     /// `give_up` (then [`TransportError::Timeout`]).
     pub fn receive(&self, wait: &Wait, give_up: Duration) -> Result<In, TransportError> {
+        self.receive_stamped(wait, give_up).map(|r| r.frame)
+    }
+
+    /// Take every frame waiting, without blocking: the newest, and how many it superseded.
+    pub fn drain(&self) -> Result<Drained<In>, TransportError> {
+        let mut d = Drained {
+            newest: None,
+            superseded: 0,
+        };
+        while let Some(r) = self.try_receive()? {
+            if d.newest.replace(r).is_some() {
+                d.superseded += 1;
+            }
+        }
+        Ok(d)
+    }
+
+    /// [`Side::receive`] with the frame's stamp.
+    pub fn receive_stamped(
+        &self,
+        wait: &Wait,
+        give_up: Duration,
+    ) -> Result<Received<In>, TransportError> {
         if let Some(f) = self.try_receive()? {
             return Ok(f);
         }
@@ -394,37 +499,135 @@ where
 
     /// Err if the peer's node is dead or no longer registered.
     pub fn check_peer(&self) -> Result<(), TransportError> {
-        let mut state = None;
-        let _ = Node::<Srv>::list(config(), |s| {
-            let (name, st) = match &s {
-                NodeState::Alive(v) => (
-                    v.details().as_ref().map(|d| d.name().as_str().to_string()),
-                    "alive",
-                ),
-                NodeState::Dead(v) => (
-                    v.details().as_ref().map(|d| d.name().as_str().to_string()),
-                    "dead",
-                ),
-                _ => (None, ""),
-            };
-            if name.as_deref() == Some(self.peer.as_str()) {
-                state = Some(st);
+        match peer_state(&self.peer) {
+            PeerState::Alive | PeerState::Unknown => Ok(()),
+            state => {
+                if state == PeerState::Dead {
+                    let _ = self.node.try_cleanup_dead_nodes();
+                }
+                Err(self.gone(state))
             }
-            CallbackProgression::Continue
+        }
+    }
+
+    /// The error for a peer found in `state` (dead or gone).
+    pub fn gone(&self, state: PeerState) -> TransportError {
+        TransportError::PeerGone {
+            peer: self.peer.clone(),
+            reason: match state {
+                PeerState::Dead => "its process died (node dead)".into(),
+                _ => "its node is no longer registered (process exited)".into(),
+            },
+        }
+    }
+
+    /// Watch the peer's liveness from a thread of its own, every `every`.
+    pub fn watch(&self, every: Duration) -> std::io::Result<PeerWatch> {
+        PeerWatch::spawn(&self.peer, every)
+    }
+}
+
+/// What the node registry says of a peer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PeerState {
+    /// Not looked at yet.
+    Unknown,
+    /// Registered and alive.
+    Alive,
+    /// Registered, its process died (lock released).
+    Dead,
+    /// Not registered (exited, or never started).
+    Gone,
+}
+
+fn peer_state(peer: &str) -> PeerState {
+    let mut state = PeerState::Gone;
+    let _ = Node::<Srv>::list(config(), |s| {
+        let (name, st) = match &s {
+            NodeState::Alive(v) => (
+                v.details().as_ref().map(|d| d.name().as_str().to_string()),
+                PeerState::Alive,
+            ),
+            NodeState::Dead(v) => (
+                v.details().as_ref().map(|d| d.name().as_str().to_string()),
+                PeerState::Dead,
+            ),
+            _ => (None, PeerState::Gone),
+        };
+        if name.as_deref() == Some(peer) {
+            state = st;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    state
+}
+
+/// A thread that polls the node registry for one peer, so that a real-time thread learns of
+/// a dead peer from an atomic load instead of file-system I/O. Stopped and joined on drop.
+pub struct PeerWatch {
+    shared: Arc<WatchShared>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+struct WatchShared {
+    state: AtomicU8,
+    lost_ns: AtomicU64,
+    stop: AtomicBool,
+}
+
+impl PeerWatch {
+    /// Start watching node `peer` every `every`.
+    pub fn spawn(peer: &str, every: Duration) -> std::io::Result<Self> {
+        let shared = Arc::new(WatchShared {
+            state: AtomicU8::new(PeerState::Unknown as u8),
+            lost_ns: AtomicU64::new(0),
+            stop: AtomicBool::new(false),
         });
-        match state {
-            Some("alive") => Ok(()),
-            Some(_) => {
-                let _ = self.node.try_cleanup_dead_nodes();
-                Err(TransportError::PeerGone {
-                    peer: self.peer.clone(),
-                    reason: "its process died (node dead; resources cleaned)".into(),
-                })
-            }
-            None => Err(TransportError::PeerGone {
-                peer: self.peer.clone(),
-                reason: "its node is no longer registered (process exited)".into(),
-            }),
+        let (sh, peer) = (shared.clone(), peer.to_string());
+        let thread = std::thread::Builder::new()
+            .name("peer-watch".into())
+            .spawn(move || {
+                while !sh.stop.load(Ordering::Relaxed) {
+                    let st = peer_state(&peer);
+                    if st != PeerState::Alive && sh.lost_ns.load(Ordering::Relaxed) == 0 {
+                        sh.lost_ns.store(mono_ns(), Ordering::Relaxed);
+                    }
+                    sh.state.store(st as u8, Ordering::Release);
+                    std::thread::park_timeout(every);
+                }
+            })?;
+        Ok(Self {
+            shared,
+            thread: Some(thread),
+        })
+    }
+
+    /// The latest state seen.
+    pub fn state(&self) -> PeerState {
+        match self.shared.state.load(Ordering::Acquire) {
+            x if x == PeerState::Alive as u8 => PeerState::Alive,
+            x if x == PeerState::Dead as u8 => PeerState::Dead,
+            x if x == PeerState::Gone as u8 => PeerState::Gone,
+            _ => PeerState::Unknown,
+        }
+    }
+
+    /// `CLOCK_MONOTONIC` when the peer was first seen not alive, ns.
+    pub fn lost_at_ns(&self) -> Option<u64> {
+        match self.shared.lost_ns.load(Ordering::Relaxed) {
+            0 => None,
+            t => Some(t),
+        }
+    }
+}
+
+impl Drop for PeerWatch {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.thread().unpark();
+            let _ = t.join();
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use dfac_ipc::transport::{ControllerSide, PlantSide, TransportError, Wait};
+use dfac_ipc::transport::{ControllerSide, Link, PlantSide, TransportError, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame};
 
 fn run_id(name: &str) -> String {
@@ -24,7 +24,7 @@ fn lockstep_exchange_is_exact_and_in_order() {
     let run = run_id("lockstep");
     let r2 = run.clone();
     let controller = std::thread::spawn(move || {
-        let c = ControllerSide::controller(&r2).unwrap();
+        let c = ControllerSide::controller(&r2, Link::Lockstep).unwrap();
         c.connect(Duration::from_secs(10)).unwrap();
         for i in 0..2000u64 {
             let s = c.receive(&WAIT, Duration::from_secs(10)).unwrap();
@@ -38,7 +38,7 @@ fn lockstep_exchange_is_exact_and_in_order() {
             c.send(&cmd).unwrap();
         }
     });
-    let p = PlantSide::plant(&run).unwrap();
+    let p = PlantSide::plant(&run, Link::Lockstep).unwrap();
     p.connect(Duration::from_secs(10)).unwrap();
     for i in 0..2000u64 {
         let s = SensorFrame {
@@ -78,7 +78,7 @@ fn peer_with_other_frame_definitions_is_refused() {
         core::mem::size_of::<SensorFrame>()
     );
     let run = run_id("mismatch");
-    let _plant = PlantSide::plant(&run).unwrap();
+    let _plant = PlantSide::plant(&run, Link::Lockstep).unwrap();
     let node = iceoryx2::prelude::NodeBuilder::new()
         .create::<iceoryx2::prelude::ipc::Service>()
         .unwrap();
@@ -86,6 +86,7 @@ fn peer_with_other_frame_definitions_is_refused() {
     let r = node
         .service_builder(&name)
         .publish_subscribe::<OtherSensorFrame>()
+        .user_header::<dfac_ipc::Stamp>()
         .history_size(0)
         .subscriber_max_buffer_size(2)
         .enable_safe_overflow(false)
@@ -99,7 +100,7 @@ fn vanished_peer_is_reported_not_waited_for() {
     let run = run_id("vanish");
     let r2 = run.clone();
     let controller = std::thread::spawn(move || {
-        let c = ControllerSide::controller(&r2).unwrap();
+        let c = ControllerSide::controller(&r2, Link::Lockstep).unwrap();
         c.connect(Duration::from_secs(10)).unwrap();
         let s = c.receive(&WAIT, Duration::from_secs(10)).unwrap();
         c.send(&CommandFrame {
@@ -109,7 +110,7 @@ fn vanished_peer_is_reported_not_waited_for() {
         .unwrap();
         // Leaves: its node is dropped and deregistered.
     });
-    let p = PlantSide::plant(&run).unwrap();
+    let p = PlantSide::plant(&run, Link::Lockstep).unwrap();
     p.connect(Duration::from_secs(10)).unwrap();
     p.send(&SensorFrame::default()).unwrap();
     p.receive(&WAIT, Duration::from_secs(10)).unwrap();
@@ -124,4 +125,45 @@ fn vanished_peer_is_reported_not_waited_for() {
         t0.elapsed()
     );
     assert!(e.to_string().contains("controller"), "{e}");
+}
+
+#[test]
+fn sides_of_different_links_are_refused() {
+    let run = run_id("links");
+    let _plant = PlantSide::plant(&run, Link::Lockstep).unwrap();
+    let e = match ControllerSide::controller(&run, Link::WallClock) {
+        Ok(_) => panic!("a wall-clock controller opened a lockstep run"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains(&format!("dfac/{run}/")), "{e}");
+}
+
+#[test]
+fn wall_clock_link_overwrites_the_oldest_and_stamps_every_frame() {
+    let run = run_id("wall");
+    let p = PlantSide::plant(&run, Link::WallClock).unwrap();
+    let c = ControllerSide::controller(&run, Link::WallClock).unwrap();
+    p.connect(Duration::from_secs(10)).unwrap();
+    c.connect(Duration::from_secs(10)).unwrap();
+    // Nothing waiting: drain returns at once with nothing.
+    assert_eq!(c.drain().unwrap().newest, None);
+    // The reader stalls for 5 frames: the writer never blocks or fails; the buffer of 2 keeps
+    // the newest two, so the reader sees frame 4 after one superseded (3): 0..=2 are lost.
+    let before = dfac_ipc::transport::mono_ns();
+    for i in 0..5u64 {
+        p.send_from(
+            &SensorFrame {
+                frame: i,
+                ..Default::default()
+            },
+            1000 + i,
+        )
+        .unwrap();
+    }
+    let d = c.drain().unwrap();
+    let r = d.newest.expect("a frame");
+    assert_eq!((r.frame.frame, d.superseded), (4, 1));
+    assert_eq!(r.stamp.origin_ns, 1004);
+    assert!(before <= r.stamp.sent_ns && r.stamp.sent_ns <= r.taken_ns);
+    assert_eq!(c.drain().unwrap().newest, None, "drained");
 }

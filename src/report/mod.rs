@@ -98,6 +98,8 @@ pub struct Summary {
     pub table1_failures: usize,
     /// DFAC hygiene and saturation counters (closed loop).
     pub dfac_counters: Option<DfacCounters>,
+    /// The plant's view of the link in a wall-clock PIL run.
+    pub pil_link: Option<crate::pil::PlantLink>,
     /// Files written.
     pub files: Vec<String>,
 }
@@ -208,7 +210,15 @@ pub fn write(
 ) -> anyhow::Result<Summary> {
     let summary = analyse(scn, run, out, mode)?;
     let mut md = markdown(&summary);
-    md.push_str("\n## Timing (executive, lockstep clock, host execution times)\n\n");
+    if let Some(link) = &run.link {
+        md.push_str(&crate::pil::link_section(link));
+    }
+    let title = match run.timing.clock {
+        dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
+        dfac_executive::ClockKind::Monotonic => "wall clock",
+    };
+    let who = if run.link.is_some() { "plant " } else { "" };
+    let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
     md.push_str(&crate::timing::timing_section(&run.timing));
     std::fs::write(out.join("report.md"), md).context("writing report.md")?;
     Ok(summary)
@@ -360,6 +370,9 @@ fn analyse(
         .iter()
         .filter(|c| !c.pass || c.rms.is_some_and(|r| !r.2))
         .count();
+    if run.link.is_some() {
+        figs.files.push("link.csv".into());
+    }
     figs.files.push("report.md".into());
     figs.files.push("timing.json".into());
     figs.files.push("summary.json".into());
@@ -397,6 +410,7 @@ fn analyse(
         table1_failures: failures,
         table1: table,
         dfac_counters: run.counters,
+        pil_link: run.link.clone(),
         files: figs.files,
     };
     std::fs::write(

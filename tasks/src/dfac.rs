@@ -230,6 +230,20 @@ impl Dfac {
         (u, ranged != f, slewed)
     }
 
+    /// The safe-mode command for frame `frame` at `time`: the ITA holds its last good thrust
+    /// (the drag is still there: switching it off would decay the orbit), the MTAs are zero
+    /// (no attitude control without measurements). Does not change the estimator state.
+    pub fn safe_command(&self, frame: u64, time: f64) -> CommandFrame {
+        CommandFrame {
+            frame,
+            time,
+            ita_thrust: self.last_good.ita_thrust,
+            mta_thrust: [0.0; N_MTA],
+            mode: mode::SAFE,
+            health: 0,
+        }
+    }
+
     /// One frame.
     pub fn step(&mut self, s: &SensorFrame) -> CommandFrame {
         let mut health = 0u32;

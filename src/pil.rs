@@ -1,0 +1,681 @@
+//! Wall-clock processor-in-the-loop: the plant and the controller each on their own
+//! rate-monotonic executive on `CLOCK_MONOTONIC`, against one epoch, exchanging frames over the
+//! iceoryx2 wall-clock link (newest frame wins, see `dfac_ipc::transport::Link`).
+//!
+//! Time line of frame k (period T, default 100 ms = real time; controller offset default T/2):
+//!
+//! * plant release `epoch + k T`: take the newest command; apply it over `[t_{k-1}, t_k]`
+//!   (zero-order hold), step the fine model, publish sensor frame k stamped with the release
+//!   wake-up (the sample instant);
+//! * controller release `epoch + k T + offset`: take the newest sensor frame, step the DFAC,
+//!   publish command k stamped with the sample instant it answers.
+//!
+//! When every frame is on time this is the lockstep order exactly (command k answers sensor
+//! frame k and is applied over `[t_k, t_{k+1}]`), so the command stream equals `dfac run`'s bit
+//! for bit. Off-nominal frames follow fixed policies, each counted:
+//!
+//! Controller (sensor frame k due at its release k):
+//! * **fresh** (frame k arrived): the DFAC steps on it ([`Kind::Measured`]).
+//! * **missing** (nothing new) or **stale** (only frames older than k arrived; they are
+//!   discarded: their instant has passed): the DFAC steps on an empty frame k, no valid
+//!   measurement, so the embedded model predicts ([`Kind::Predicted`]); time stays in step.
+//! * **gap**: frames between the last one taken and the newest were overwritten (the link
+//!   keeps two) or released past (the controller overran): counted in frames; the DFAC steps
+//!   predicted through the skipped frame numbers so its time base never slips.
+//! * **safe mode**: after [`SAFE_AFTER`] frames in a row without a fresh frame, or at once when
+//!   the liveness watch reports the plant dead, the controller latches safe mode (ITA at its
+//!   last good thrust, MTAs zero, `mode::SAFE`) for the rest of the run; a dead or vanished
+//!   plant then ends the run with an error (exit 4).
+//!
+//! Plant (command k-1 due at its release k):
+//! * **fresh**: applied.
+//! * **stale** (only a command older than k-1 arrived, i.e. late): the newest decision is
+//!   applied, counted.
+//! * **missing** (nothing new) or **repeat** (a frame number already applied): the last
+//!   applied command is held (zero-order hold), counted.
+//! * A dead or vanished controller before the last frame ends the run with an error.
+//!
+//! Nothing on either real-time path does I/O or allocates: frames and per-frame stamps go to
+//! buffers sized at start, the controller's log to a [`BackgroundRecorder`] thread, liveness
+//! comes from a [`dfac_ipc::transport::PeerWatch`] thread; files are written after the run.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+
+use dfac_executive::evidence::NsHistogram;
+use dfac_executive::report::Distribution;
+use dfac_executive::rt::{self, RtConfig};
+use dfac_executive::{
+    Config, CpuTime, Executive, Monotonic, OverrunPolicy, TaskSpec, TaskTable, TimingReport,
+};
+use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide};
+use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S};
+use dfac_sim::Plant;
+use dfac_tasks::Dfac;
+
+use crate::replay::{BackgroundRecorder, Kind, Record};
+use crate::runner::{DfacCounters, RunOptions, RunOutcome, GIVE_UP};
+use crate::scenario::Scenario;
+use crate::telemetry::{Columns, CsvWriter, Hashes};
+
+/// Frames in a row without a fresh sensor frame after which the controller enters safe mode
+/// (three frames, the detection window of a dead peer).
+pub const SAFE_AFTER: u32 = 3;
+
+/// How often the liveness watch polls the node registry.
+pub const WATCH_EVERY: Duration = Duration::from_millis(10);
+
+/// Upper bound of the latency histograms (10 s: far above any frame).
+const HIST_MAX_NS: u64 = 10_000_000_000;
+
+/// The wall-clock set-up of one side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WallClock {
+    /// Frame 0's release on `CLOCK_MONOTONIC`, ns (the same for both sides).
+    pub epoch_ns: u64,
+    /// Wall period of a frame, ns (100 ms: real time; shorter runs faster than real time).
+    pub period_ns: u64,
+    /// Controller release offset after the plant's, ns.
+    pub offset_ns: u64,
+    /// SCHED_FIFO, memory locking and CPU pinning of this side's executive thread.
+    pub rt: RtConfig,
+    /// Fault injection at the plant: sensor frames `[first, last]` are not published (a lost
+    /// link), to exercise the controller's missing-frame and safe-mode policies.
+    pub drop_sensor_frames: Option<[u64; 2]>,
+}
+
+impl WallClock {
+    fn check(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(self.period_ns > 0, "wall-clock period must be > 0 (got 0)");
+        anyhow::ensure!(
+            self.offset_ns < self.period_ns,
+            "controller offset {} ns must be below the period {} ns",
+            self.offset_ns,
+            self.period_ns
+        );
+        Ok(())
+    }
+
+    fn config(&self, overrun: OverrunPolicy) -> anyhow::Result<Config> {
+        let period = dfac_executive::FramePeriod::new(Duration::from_nanos(self.period_ns))
+            .map_err(|e| anyhow::anyhow!("wall-clock period: {e:?}"))?;
+        Ok(Config {
+            period,
+            overrun,
+            cpu_time: CpuTime::PerTask,
+            ..Config::default()
+        })
+    }
+
+    /// Err when this side is ready only after its first release.
+    fn ready_before(&self, first_release_ns: u64, who: &str) -> anyhow::Result<()> {
+        let now = mono_ns();
+        anyhow::ensure!(
+            now < first_release_ns,
+            "the {who} was ready {:.1} ms after its first release (epoch + offset): give a \
+             longer start-up delay",
+            (now - first_release_ns) as f64 / 1e6
+        );
+        Ok(())
+    }
+}
+
+/// What one side saw of the frames due to it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LinkCounters {
+    /// Releases whose due frame had arrived.
+    pub fresh: u64,
+    /// Releases where only older frames than due had arrived (late).
+    pub stale: u64,
+    /// Releases with nothing new.
+    pub missing: u64,
+    /// Frames received whose number was already taken.
+    pub repeated: u64,
+    /// Frame numbers never seen (overwritten in the link or released past).
+    pub gap_frames: u64,
+    /// Frames superseded by a newer one in the same release.
+    pub superseded: u64,
+}
+
+impl LinkCounters {
+    /// Every due frame was on time.
+    pub fn clean(&self) -> bool {
+        self.stale == 0 && self.missing == 0 && self.repeated == 0 && self.gap_frames == 0
+    }
+}
+
+/// The plant's view of a wall-clock run: commands due and the end-to-end latency.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlantLink {
+    /// Wall-clock set-up.
+    pub wall_clock: WallClock,
+    /// Commands due at the plant's releases.
+    pub commands: LinkCounters,
+    /// Sensor sample (plant wake-up for frame k) to command k applied (the plant's next
+    /// release takes it): the loop's end-to-end latency, fresh commands only.
+    pub end_to_end: Distribution,
+    /// Sensor sample to command k published by the controller.
+    pub sample_to_command: Distribution,
+    /// Sensor sample to sensor frame published (the plant's own step).
+    pub sample_to_publish: Distribution,
+}
+
+/// Per-frame stamps of the plant, written to `link.csv` after the run.
+#[derive(Clone, Copy, Debug, Default)]
+struct FrameStamps {
+    /// How command k-1 was found: 0 fresh, 1 stale, 2 missing, 3 repeat.
+    state: u8,
+    /// Command frame applied.
+    applied: u64,
+    sample_to_command_ns: u64,
+    end_to_end_ns: u64,
+}
+
+/// The plant process of a wall-clock PIL run.
+pub fn plant(
+    scn: &Scenario,
+    opts: &RunOptions,
+    run_id: &str,
+    wc: &WallClock,
+) -> anyhow::Result<RunOutcome> {
+    wc.check()?;
+    let mut plant = Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
+    let ita_thrust_n = plant.orbit_mean_drag();
+    let side = PlantSide::plant(run_id, Link::WallClock)
+        .context("opening the plant's iceoryx2 services")?;
+    side.connect(GIVE_UP)
+        .context("waiting for the controller process")?;
+    let watch = side
+        .watch(WATCH_EVERY)
+        .context("starting the liveness watch")?;
+    let n = scn.frames();
+    let (s0, t0) = plant.initial();
+    // Everything the loop writes, allocated now.
+    let mut frames: Vec<(SensorFrame, CommandFrame, TruthFrame)> = Vec::with_capacity(n as usize);
+    let mut stamps: Vec<FrameStamps> = Vec::with_capacity(n as usize);
+    let mut e2e = NsHistogram::new(HIST_MAX_NS);
+    let mut s2c = NsHistogram::new(HIST_MAX_NS);
+    let mut s2p = NsHistogram::new(HIST_MAX_NS);
+    let mut counters = LinkCounters::default();
+    let mut sensors = s0;
+    let mut held = CommandFrame::default();
+    let mut last_taken: Option<u64> = None;
+    let mut error: Option<anyhow::Error> = None;
+
+    let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
+        if error.is_some() || k > n {
+            return;
+        }
+        let woke = mono_ns();
+        if k > 0 {
+            let due = k - 1;
+            let mut st = FrameStamps {
+                state: 2,
+                ..Default::default()
+            };
+            match side.drain() {
+                Err(e) => {
+                    *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
+                    return;
+                }
+                Ok(d) => {
+                    counters.superseded += u64::from(d.superseded);
+                    if let Some(r) = d.newest {
+                        let f = r.frame.frame;
+                        if last_taken.is_some_and(|l| f <= l) {
+                            counters.repeated += 1;
+                            st.state = 3;
+                        } else {
+                            let expected = last_taken.map_or(0, |l| l + 1);
+                            counters.gap_frames += f.saturating_sub(expected);
+                            last_taken = Some(f);
+                            held = r.frame;
+                            if f == due {
+                                st.state = 0;
+                                let (o, s) = (r.stamp.origin_ns, r.stamp.sent_ns);
+                                st.sample_to_command_ns = s.saturating_sub(o);
+                                st.end_to_end_ns = r.taken_ns.saturating_sub(o);
+                                s2c.record(st.sample_to_command_ns);
+                                e2e.record(st.end_to_end_ns);
+                            } else {
+                                st.state = 1;
+                            }
+                        }
+                    }
+                }
+            }
+            match st.state {
+                0 => counters.fresh += 1,
+                1 => counters.stale += 1,
+                _ => counters.missing += 1,
+            }
+            if st.state >= 2 && !matches!(watch.state(), PeerState::Alive | PeerState::Unknown) {
+                *error = Some(
+                    anyhow::Error::new(side.gone(watch.state()))
+                        .context(format!("command {due} due at frame {k}")),
+                );
+                return;
+            }
+            st.applied = held.frame;
+            let (s, t) = plant.step(&held);
+            frames.push((s, held, t));
+            stamps.push(st);
+            sensors = s;
+        }
+        let dropped = wc
+            .drop_sensor_frames
+            .is_some_and(|[a, b]| (a..=b).contains(&k));
+        if k < n && !dropped {
+            if let Err(e) = side.send_from(&sensors, woke) {
+                *error = Some(anyhow::Error::new(e).context(format!("sensor frame {k}")));
+                return;
+            }
+            s2p.record(mono_ns() - woke);
+        }
+    };
+    let table = TaskTable::<Option<anyhow::Error>, 1>::builder()
+        .task(TaskSpec::new("plant", 1), &mut task)
+        .build()
+        .context("building the task table")?;
+    // Every frame of simulated time must be computed: a late frame runs late, never skipped.
+    let config = wc.config(OverrunPolicy::CatchUp { max: u32::MAX })?;
+    let rt_report = rt::apply(&wc.rt);
+    let mut exec = Executive::new(table, Monotonic::at_epoch(wc.epoch_ns), config);
+    wc.ready_before(wc.epoch_ns, "plant")?;
+    let start = Instant::now();
+    while exec.next_frame() <= n {
+        exec.run_frame(&mut error);
+        if error.is_some() {
+            break;
+        }
+    }
+    let wall_time_s = start.elapsed().as_secs_f64();
+    let mut timing = exec.report(50);
+    timing.rt = Some(rt_report);
+    drop(exec);
+    rt::reset_policy();
+    drop(watch);
+    if let Some(e) = error {
+        return Err(e);
+    }
+
+    // After the run: hashes, columns, CSVs.
+    let mut hashes = Hashes::default();
+    let mut columns = Columns::with_capacity(frames.len());
+    hashes.telemetry(&s0, &t0);
+    for (s, c, t) in &frames {
+        hashes.command(c);
+        hashes.telemetry(s, t);
+        columns.push(s, t);
+    }
+    if opts.telemetry_every > 0 {
+        let path = opts.out_dir.join("telemetry.csv");
+        let mut w = CsvWriter::create(&path, opts.telemetry_every)
+            .with_context(|| format!("creating {}", path.display()))?;
+        for (s, c, t) in &frames {
+            w.row(s, c, t).context("writing telemetry.csv")?;
+        }
+        w.finish().context("flushing telemetry.csv")?;
+    }
+    write_link_csv(&opts.out_dir.join("link.csv"), &stamps)?;
+    let (command_hash, telemetry_hash) = hashes.finish();
+    Ok(RunOutcome {
+        frames: n,
+        sim_time_s: n as f64 * FRAME_PERIOD_S,
+        wall_time_s,
+        ita_thrust_n,
+        command_hash,
+        telemetry_hash,
+        columns,
+        counters: None,
+        timing,
+        link: Some(PlantLink {
+            wall_clock: *wc,
+            commands: counters,
+            end_to_end: Distribution::of(&e2e),
+            sample_to_command: Distribution::of(&s2c),
+            sample_to_publish: Distribution::of(&s2p),
+        }),
+    })
+}
+
+fn write_link_csv(path: &Path, stamps: &[FrameStamps]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    writeln!(
+        w,
+        "frame,command_state,command_applied,sample_to_command_ns,end_to_end_ns"
+    )?;
+    for (i, s) in stamps.iter().enumerate() {
+        let state = ["fresh", "stale", "missing", "repeat"][usize::from(s.state.min(3))];
+        writeln!(
+            w,
+            "{},{state},{},{},{}",
+            i + 1,
+            s.applied,
+            s.sample_to_command_ns,
+            s.end_to_end_ns
+        )?;
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// What the controller of a wall-clock run did.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ControllerLink {
+    /// Sensor frames due at the controller's releases.
+    pub sensors: LinkCounters,
+    /// Frames answered by kind.
+    pub measured: u64,
+    /// Frames the DFAC stepped on predicted (empty) inputs.
+    pub predicted: u64,
+    /// Frames answered in safe mode.
+    pub safe: u64,
+    /// First safe-mode frame, if any.
+    pub safe_from_frame: Option<u64>,
+    /// Sensor sample to the controller taking the frame at its release.
+    pub sensor_age: Distribution,
+    /// Log records dropped (recorder queue full): the log replays completely only at 0.
+    pub records_dropped: u64,
+}
+
+/// What the controller process of a PIL run did (lockstep or wall clock); its
+/// `controller.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ControllerOutcome {
+    /// Frames answered.
+    pub frames: u64,
+    /// SHA-256 of the command stream it sent.
+    pub command_hash: String,
+    /// Its executive's timing evidence.
+    pub timing: TimingReport,
+    /// DFAC counters.
+    #[serde(rename = "dfac_counters")]
+    pub counters: DfacCounters,
+    /// Wall-clock link statistics (None in lockstep).
+    pub link: Option<ControllerLink>,
+}
+
+/// The controller process of a wall-clock PIL run: the DFAC on its own executive, released
+/// `offset` after the plant, answering frames `0..scn.frames()`.
+pub fn controller(
+    scn: &Scenario,
+    run_id: &str,
+    wc: &WallClock,
+    record: Option<&Path>,
+) -> anyhow::Result<ControllerOutcome> {
+    wc.check()?;
+    let mut recorder = match record {
+        Some(p) => Some(BackgroundRecorder::create(p, &scn.to_toml())?),
+        None => None,
+    };
+    let cfg = scn.dfac_config().context("configuring the DFAC")?;
+    let mut dfac = Dfac::new(&cfg).context("building the DFAC")?;
+    let side = ControllerSide::controller(run_id, Link::WallClock)
+        .context("opening the controller's iceoryx2 services")?;
+    side.connect(GIVE_UP)
+        .context("waiting for the plant process")?;
+    let watch = side
+        .watch(WATCH_EVERY)
+        .context("starting the liveness watch")?;
+    let n = scn.frames();
+    let mut commands: Vec<CommandFrame> = Vec::with_capacity(n as usize);
+    let mut age = NsHistogram::new(HIST_MAX_NS);
+    let mut link = ControllerLink {
+        sensors: LinkCounters::default(),
+        measured: 0,
+        predicted: 0,
+        safe: 0,
+        safe_from_frame: None,
+        sensor_age: Distribution::default(),
+        records_dropped: 0,
+    };
+    // The last frame number the DFAC stepped on (None before frame 0).
+    let mut stepped: Option<u64> = None;
+    let mut last_taken: Option<u64> = None;
+    let mut without_fresh = 0u32;
+    let mut stu_unit = 0u32;
+    let mut error: Option<anyhow::Error> = None;
+
+    let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
+        if error.is_some() || k >= n {
+            return;
+        }
+        let d = match side.drain() {
+            Ok(d) => d,
+            Err(e) => {
+                *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
+                return;
+            }
+        };
+        let mut fresh = None;
+        let mut stale = false;
+        if let Some(r) = d.newest {
+            let f = r.frame.frame;
+            if last_taken.is_some_and(|l| f <= l) {
+                link.sensors.repeated += 1;
+            } else {
+                let expected = last_taken.map_or(0, |l| l + 1);
+                link.sensors.gap_frames += f.saturating_sub(expected);
+                last_taken = Some(f);
+                if f >= k {
+                    age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
+                    fresh = Some(r);
+                } else {
+                    stale = true;
+                }
+            }
+        }
+        if fresh.is_none() && !stale && stepped.is_some_and(|s| k <= s) {
+            // Frame k was answered early (the plant ran ahead of this release): nothing due.
+            return;
+        }
+        link.sensors.superseded += u64::from(d.superseded);
+        // The frame number answered now: k, or a newer one if the plant is ahead.
+        let target = fresh.map_or(k, |r| r.frame.frame.max(k));
+        match (&fresh, stale) {
+            (Some(_), _) => {
+                link.sensors.fresh += 1;
+                without_fresh = 0;
+            }
+            (None, true) => {
+                link.sensors.stale += 1;
+                without_fresh += 1;
+            }
+            (None, false) => {
+                link.sensors.missing += 1;
+                without_fresh += 1;
+            }
+        }
+        let peer = watch.state();
+        let peer_lost = !matches!(peer, PeerState::Alive | PeerState::Unknown);
+        if link.safe_from_frame.is_none() && (without_fresh >= SAFE_AFTER || peer_lost) {
+            link.safe_from_frame = Some(target);
+        }
+        let empty = |frame: u64| SensorFrame {
+            frame,
+            time: frame as f64 * FRAME_PERIOD_S,
+            stu_unit,
+            ..SensorFrame::default()
+        };
+        let mut push = |kind: Kind, s: SensorFrame, c: CommandFrame| {
+            if let Some(r) = recorder.as_mut() {
+                r.push(Record {
+                    kind,
+                    sensors: s,
+                    command: c,
+                });
+            }
+        };
+        let (command, origin) = if link.safe_from_frame.is_some() {
+            let c = dfac.safe_command(target, target as f64 * FRAME_PERIOD_S);
+            link.safe += 1;
+            push(Kind::Safe, empty(target), c);
+            (c, 0)
+        } else {
+            // Keep the DFAC's time base: predicted steps through skipped frame numbers.
+            let first = stepped.map_or(0, |s| s + 1);
+            for j in first..target {
+                let s = empty(j);
+                let c = dfac.step(&s);
+                link.predicted += 1;
+                push(Kind::Predicted, s, c);
+            }
+            let (s, kind, origin) = match fresh {
+                Some(r) if r.frame.frame == target => {
+                    stu_unit = r.frame.stu_unit;
+                    (r.frame, Kind::Measured, r.stamp.origin_ns)
+                }
+                _ => (empty(target), Kind::Predicted, 0),
+            };
+            let c = dfac.step(&s);
+            match kind {
+                Kind::Measured => link.measured += 1,
+                _ => link.predicted += 1,
+            }
+            push(kind, s, c);
+            (c, origin)
+        };
+        stepped = Some(target);
+        commands.push(command);
+        let sent = side.send_from(&command, origin);
+        if peer_lost {
+            *error = Some(anyhow::Error::new(side.gone(peer)).context(format!(
+                "safe mode from frame {} (ITA held at {:.3} mN, MTAs zero)",
+                link.safe_from_frame.unwrap_or(target),
+                command.ita_thrust * 1e3
+            )));
+        } else if let Err(e) = sent {
+            *error = Some(anyhow::Error::new(e).context(format!("command frame {target}")));
+        }
+    };
+    let table = TaskTable::<Option<anyhow::Error>, 1>::builder()
+        .task(TaskSpec::new("dfac", 1), &mut task)
+        .build()
+        .context("building the task table")?;
+    // A frame that overruns drops the passed releases; the next release catches the DFAC's
+    // time base up with predicted steps (counted as gap frames).
+    let config = wc.config(OverrunPolicy::Skip)?;
+    let rt_report = rt::apply(&wc.rt);
+    let first = wc.epoch_ns + wc.offset_ns;
+    let mut exec = Executive::new(table, Monotonic::at_epoch(first), config);
+    wc.ready_before(first, "controller")?;
+    while exec.next_frame() < n {
+        exec.run_frame(&mut error);
+        if error.is_some() {
+            break;
+        }
+    }
+    let mut timing = exec.report(50);
+    timing.rt = Some(rt_report);
+    drop(exec);
+    rt::reset_policy();
+    drop(watch);
+    if let Some(r) = recorder {
+        link.records_dropped = r.finish()?;
+    }
+    if let Some(e) = error {
+        return Err(e);
+    }
+    link.sensor_age = Distribution::of(&age);
+    let mut hashes = Hashes::default();
+    for c in &commands {
+        hashes.command(c);
+    }
+    let (command_hash, _) = hashes.finish();
+    Ok(ControllerOutcome {
+        frames: commands.len() as u64,
+        command_hash,
+        timing,
+        counters: DfacCounters::from(dfac.counters()),
+        link: Some(link),
+    })
+}
+
+fn counters_row(name: &str, c: &LinkCounters) -> String {
+    format!(
+        "| {name} | {} | {} | {} | {} | {} | {} |\n",
+        c.fresh, c.stale, c.missing, c.repeated, c.gap_frames, c.superseded
+    )
+}
+
+const COUNTERS_HEADER: &str = "| frames due | fresh | stale | missing | repeated | gap frames | superseded |\n|---|---|---|---|---|---|---|\n";
+
+/// The report section of the plant's link in a wall-clock run.
+pub fn link_section(l: &PlantLink) -> String {
+    let w = &l.wall_clock;
+    let mut s = String::from("\n## Wall-clock PIL link\n\n");
+    s.push_str(&format!(
+        "Frame period {} ms on `CLOCK_MONOTONIC`, controller released {} ms after the plant; \
+         commands not on time are held (zero-order hold), policies in `src/pil.rs`.\n\n",
+        w.period_ns as f64 / 1e6,
+        w.offset_ns as f64 / 1e6
+    ));
+    if let Some([a, b]) = w.drop_sensor_frames {
+        s.push_str(&format!(
+            "Fault injected: sensor frames {a}..={b} were not published.\n\n"
+        ));
+    }
+    s.push_str(COUNTERS_HEADER);
+    s.push_str(&counters_row("commands at the plant", &l.commands));
+    s.push_str(&format!(
+        "\nAll commands on time: **{}**.\n\n",
+        if l.commands.clean() { "yes" } else { "no" }
+    ));
+    s.push_str("| us | count | min | p50 | p99 | p99.99 | max | mean |\n|---|---|---|---|---|---|---|---|\n");
+    s.push_str(&crate::timing::dist_row(
+        "sample to command applied (end to end)",
+        &l.end_to_end,
+    ));
+    s.push_str(&crate::timing::dist_row(
+        "sample to command published",
+        &l.sample_to_command,
+    ));
+    s.push_str(&crate::timing::dist_row(
+        "sample to sensor frame published",
+        &l.sample_to_publish,
+    ));
+    s.push_str("\nPer frame: `link.csv`.\n");
+    s
+}
+
+/// The report section of the controller process (its `controller.json`), appended to the
+/// plant's `report.md` by `dfac pil`.
+pub fn controller_section(c: &ControllerOutcome) -> String {
+    let mut s = String::from("\n## Controller process\n\n");
+    s.push_str(&format!(
+        "{} frames answered, command hash `{}`.\n\n",
+        c.frames, c.command_hash
+    ));
+    if let Some(l) = &c.link {
+        s.push_str(COUNTERS_HEADER);
+        s.push_str(&counters_row("sensor frames at the controller", &l.sensors));
+        s.push_str(&format!(
+            "\nDFAC steps on measured frames {}, on predicted frames {}; safe-mode frames {}{}; \
+             log records dropped {}.\n\n",
+            l.measured,
+            l.predicted,
+            l.safe,
+            l.safe_from_frame
+                .map_or(String::new(), |f| format!(" (from frame {f})")),
+            l.records_dropped
+        ));
+        s.push_str("| us | count | min | p50 | p99 | p99.99 | max | mean |\n|---|---|---|---|---|---|---|---|\n");
+        s.push_str(&crate::timing::dist_row(
+            "sensor sample to taken at release",
+            &l.sensor_age,
+        ));
+    }
+    let title = match c.timing.clock {
+        dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
+        dfac_executive::ClockKind::Monotonic => "wall clock",
+    };
+    s.push_str(&format!("\n### Timing (controller executive, {title})\n\n"));
+    s.push_str(&crate::timing::timing_section(&c.timing));
+    s
+}
