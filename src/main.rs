@@ -69,6 +69,18 @@ struct WallArgs {
     /// Wall-clock plant: do not publish sensor frames FIRST..LAST (inclusive), a lost link.
     #[arg(long, value_name = "FIRST..LAST", value_parser = frame_range)]
     drop_sensor_frames: Option<[u64; 2]>,
+    /// Wall-clock plant: wake MS late at frame FRAME (as if preempted).
+    #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
+    late_plant: Option<[u64; 2]>,
+}
+
+fn frame_ms(s: &str) -> Result<[u64; 2], String> {
+    let bad = || format!("{s:?}: expected FRAME:MS, a frame number and a delay in ms");
+    let (a, b) = s.split_once(':').ok_or_else(bad)?;
+    Ok([
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ])
 }
 
 fn frame_range(s: &str) -> Result<[u64; 2], String> {
@@ -135,6 +147,7 @@ impl WallArgs {
                 cpu: self.cpu,
             },
             drop_sensor_frames: self.drop_sensor_frames,
+            late_plant: self.late_plant,
         }))
     }
 }
@@ -237,6 +250,9 @@ enum Command {
         /// Wall clock: the plant does not publish sensor frames FIRST..LAST (fault injection).
         #[arg(long, value_name = "FIRST..LAST", value_parser = frame_range)]
         drop_sensor_frames: Option<[u64; 2]>,
+        /// Wall clock: the plant wakes MS late at frame FRAME (fault injection).
+        #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
+        late_plant: Option<[u64; 2]>,
         /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
         /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
         #[arg(long, default_value_t = 50)]
@@ -414,6 +430,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             plant_cpu,
             controller_cpu,
             drop_sensor_frames,
+            late_plant,
             spin_us,
             out,
             quiet,
@@ -427,6 +444,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     plant_cpu,
                     controller_cpu,
                     drop_sensor_frames,
+                    late_plant,
                 })
             } else {
                 None
@@ -459,6 +477,7 @@ struct PilWall {
     plant_cpu: Option<usize>,
     controller_cpu: Option<usize>,
     drop_sensor_frames: Option<[u64; 2]>,
+    late_plant: Option<[u64; 2]>,
 }
 
 /// Run the plant with a law in this process (or answered by a controller process), write the
@@ -626,6 +645,9 @@ fn pil(
     let mut controller = spawn("controller", &controller_wall)?;
     if let Some([a, b]) = wall.as_ref().and_then(|w| w.drop_sensor_frames) {
         plant_wall.extend(["--drop-sensor-frames".into(), format!("{a}..{b}")]);
+    }
+    if let Some([f, ms]) = wall.as_ref().and_then(|w| w.late_plant) {
+        plant_wall.extend(["--late-plant".into(), format!("{f}:{ms}")]);
     }
     let mut plant_args = std::mem::take(&mut plant_wall);
     plant_args.extend(["--out".into(), out_dir.display().to_string()]);

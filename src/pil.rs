@@ -19,6 +19,9 @@
 //! * **missing** (nothing new) or **stale** (only frames older than k arrived; they are
 //!   discarded: their instant has passed): the DFAC steps on an empty frame k, no valid
 //!   measurement, so the embedded model predicts ([`Kind::Predicted`]); time stays in step.
+//! * **ahead** (a frame newer than k: the controller woke late): the DFAC steps through every
+//!   frame number up to the newest, on the frames received (the link holds two) and
+//!   predicted on the others; only the newest frame's command is sent.
 //! * **gap**: frames between the last one taken and the newest were overwritten (the link
 //!   keeps two) or released past (the controller overran): counted in frames; the DFAC steps
 //!   predicted through the skipped frame numbers so its time base never slips.
@@ -28,9 +31,13 @@
 //!   plant then ends the run with an error (exit 4).
 //!
 //! Plant (command k-1 due at its release k):
-//! * **fresh**: applied.
-//! * **stale** (only a command older than k-1 arrived, i.e. late): the newest decision is
+//! * **fresh** (command k-1 arrived, now or kept from the release before): applied. A plant
+//!   that woke late finds command k-1 together with k in the link (it holds two) and still
+//!   applies k-1 over its own interval, keeping k for the next release.
+//! * **stale** (only commands older than k-1 arrived, i.e. late): the newest of them is
 //!   applied, counted.
+//! * **ahead** (only a command newer than k-1): it is kept for its own interval, never
+//!   applied early; the last applied command is held.
 //! * **missing** (nothing new) or **repeat** (a frame number already applied): the last
 //!   applied command is held (zero-order hold), counted.
 //! * A dead or vanished controller before the last frame ends the run with an error.
@@ -40,7 +47,7 @@
 //! comes from a [`dfac_ipc::transport::PeerWatch`] thread; files are written after the run.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -51,7 +58,7 @@ use dfac_executive::rt::{self, RtConfig};
 use dfac_executive::{
     Config, CpuTime, Executive, Monotonic, OverrunPolicy, TaskSpec, TaskTable, TimingReport,
 };
-use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide};
+use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide, Received};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S};
 use dfac_sim::Plant;
 use dfac_tasks::Dfac;
@@ -85,6 +92,9 @@ pub struct WallClock {
     /// Fault injection at the plant: sensor frames `[first, last]` are not published (a lost
     /// link), to exercise the controller's missing-frame and safe-mode policies.
     pub drop_sensor_frames: Option<[u64; 2]>,
+    /// Fault injection at the plant: at release `[frame, ms]` the plant wakes `ms` late (as if
+    /// preempted), to exercise the late-frame policies of both sides.
+    pub late_plant: Option<[u64; 2]>,
 }
 
 impl WallClock {
@@ -130,6 +140,8 @@ pub struct LinkCounters {
     pub fresh: u64,
     /// Releases where only older frames than due had arrived (late).
     pub stale: u64,
+    /// Releases where a newer frame than due had arrived (this side released late).
+    pub ahead: u64,
     /// Releases with nothing new.
     pub missing: u64,
     /// Frames received whose number was already taken.
@@ -143,7 +155,11 @@ pub struct LinkCounters {
 impl LinkCounters {
     /// Every due frame was on time.
     pub fn clean(&self) -> bool {
-        self.stale == 0 && self.missing == 0 && self.repeated == 0 && self.gap_frames == 0
+        self.stale == 0
+            && self.ahead == 0
+            && self.missing == 0
+            && self.repeated == 0
+            && self.gap_frames == 0
     }
 }
 
@@ -154,8 +170,9 @@ pub struct PlantLink {
     pub wall_clock: WallClock,
     /// Commands due at the plant's releases.
     pub commands: LinkCounters,
-    /// Sensor sample (plant wake-up for frame k) to command k applied (the plant's next
-    /// release takes it): the loop's end-to-end latency, fresh commands only.
+    /// Sensor sample (plant wake-up for frame k) to command k applied (the wake-up of the
+    /// plant release that applies it, normally the next): the loop's end-to-end latency,
+    /// every command applied (fresh or late) that answered a measured frame.
     pub end_to_end: Distribution,
     /// Sensor sample to command k published by the controller.
     pub sample_to_command: Distribution,
@@ -166,7 +183,7 @@ pub struct PlantLink {
 /// Per-frame stamps of the plant, written to `link.csv` after the run.
 #[derive(Clone, Copy, Debug, Default)]
 struct FrameStamps {
-    /// How command k-1 was found: 0 fresh, 1 stale, 2 missing, 3 repeat.
+    /// How command k-1 was found: 0 fresh, 1 stale, 2 missing, 3 repeat, 4 ahead.
     state: u8,
     /// Command frame applied.
     applied: u64,
@@ -202,12 +219,16 @@ pub fn plant(
     let mut counters = LinkCounters::default();
     let mut sensors = s0;
     let mut held = CommandFrame::default();
-    let mut last_taken: Option<u64> = None;
+    let mut pending: Option<Received<CommandFrame>> = None;
+    let (mut last_seen, mut last_applied): (Option<u64>, Option<u64>) = (None, None);
     let mut error: Option<anyhow::Error> = None;
 
     let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
         if error.is_some() || k > n {
             return;
+        }
+        if let Some([_, ms]) = wc.late_plant.filter(|[f, _]| *f == k) {
+            std::thread::sleep(Duration::from_millis(ms)); // fault injection only
         }
         let woke = mono_ns();
         if k > 0 {
@@ -216,43 +237,76 @@ pub fn plant(
                 state: 2,
                 ..Default::default()
             };
-            match side.drain() {
+            let d = match side.drain() {
+                Ok(d) => d,
                 Err(e) => {
                     *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
                     return;
                 }
-                Ok(d) => {
-                    counters.superseded += u64::from(d.superseded);
-                    if let Some(r) = d.newest {
-                        let f = r.frame.frame;
-                        if last_taken.is_some_and(|l| f <= l) {
-                            counters.repeated += 1;
-                            st.state = 3;
-                        } else {
-                            let expected = last_taken.map_or(0, |l| l + 1);
-                            counters.gap_frames += f.saturating_sub(expected);
-                            last_taken = Some(f);
-                            held = r.frame;
-                            if f == due {
-                                st.state = 0;
-                                let (o, s) = (r.stamp.origin_ns, r.stamp.sent_ns);
-                                st.sample_to_command_ns = s.saturating_sub(o);
-                                st.end_to_end_ns = r.taken_ns.saturating_sub(o);
-                                s2c.record(st.sample_to_command_ns);
-                                e2e.record(st.end_to_end_ns);
-                            } else {
-                                st.state = 1;
-                            }
-                        }
-                    }
+            };
+            counters.superseded += u64::from(d.superseded);
+            // Candidates in arrival order: one kept from the last release (it was ahead),
+            // then what arrived since. Frames already applied are repeats.
+            let mut cands: [Option<Received<CommandFrame>>; 3] = [pending.take(), None, None];
+            for (slot, r) in [d.previous, d.newest].into_iter().enumerate() {
+                let Some(r) = r else { continue };
+                let f = r.frame.frame;
+                if last_seen.is_some_and(|l| f <= l) {
+                    counters.repeated += 1;
+                    continue;
+                }
+                counters.gap_frames += f - last_seen.map_or(0, |l| l + 1);
+                last_seen = Some(f);
+                cands[slot + 1] = Some(r);
+            }
+            let usable =
+                |c: &Received<CommandFrame>| last_applied.is_none_or(|l: u64| c.frame.frame > l);
+            let on_time = cands
+                .iter()
+                .flatten()
+                .find(|c| c.frame.frame == due)
+                .copied();
+            let late = cands
+                .iter()
+                .flatten()
+                .rev()
+                .find(|c| c.frame.frame < due && usable(c))
+                .copied();
+            pending = cands
+                .iter()
+                .flatten()
+                .filter(|c| c.frame.frame > due)
+                .min_by_key(|c| c.frame.frame)
+                .copied();
+            let apply = if on_time.is_some() {
+                st.state = 0;
+                on_time
+            } else if late.is_some() {
+                st.state = 1;
+                late
+            } else {
+                st.state = if pending.is_some() { 4 } else { 2 };
+                None
+            };
+            if let Some(r) = apply {
+                held = r.frame;
+                last_applied = Some(r.frame.frame);
+                // A command answered on a prediction has no sample instant (origin 0).
+                let o = r.stamp.origin_ns;
+                if o != 0 {
+                    st.sample_to_command_ns = r.stamp.sent_ns.saturating_sub(o);
+                    st.end_to_end_ns = woke.saturating_sub(o);
+                    s2c.record(st.sample_to_command_ns);
+                    e2e.record(st.end_to_end_ns);
                 }
             }
             match st.state {
                 0 => counters.fresh += 1,
                 1 => counters.stale += 1,
+                4 => counters.ahead += 1,
                 _ => counters.missing += 1,
             }
-            if st.state >= 2 && !matches!(watch.state(), PeerState::Alive | PeerState::Unknown) {
+            if st.state == 2 && !matches!(watch.state(), PeerState::Alive | PeerState::Unknown) {
                 *error = Some(
                     anyhow::Error::new(side.gone(watch.state()))
                         .context(format!("command {due} due at frame {k}")),
@@ -285,14 +339,14 @@ pub fn plant(
     let rt_report = rt::apply(&wc.rt);
     let mut exec = Executive::new(table, Monotonic::at_epoch(wc.epoch_ns), config);
     wc.ready_before(wc.epoch_ns, "plant")?;
-    let start = Instant::now();
     while exec.next_frame() <= n {
         exec.run_frame(&mut error);
         if error.is_some() {
             break;
         }
     }
-    let wall_time_s = start.elapsed().as_secs_f64();
+    // From frame 0's release (the start-up delay before the epoch is not the run's).
+    let wall_time_s = mono_ns().saturating_sub(wc.epoch_ns) as f64 / 1e9;
     let mut timing = exec.report(50);
     timing.rt = Some(rt_report);
     drop(exec);
@@ -351,7 +405,7 @@ fn write_link_csv(path: &Path, stamps: &[FrameStamps]) -> anyhow::Result<()> {
         "frame,command_state,command_applied,sample_to_command_ns,end_to_end_ns"
     )?;
     for (i, s) in stamps.iter().enumerate() {
-        let state = ["fresh", "stale", "missing", "repeat"][usize::from(s.state.min(3))];
+        let state = ["fresh", "stale", "missing", "repeat", "ahead"][usize::from(s.state.min(4))];
         writeln!(
             w,
             "{},{state},{},{},{}",
@@ -453,51 +507,47 @@ pub fn controller(
                 return;
             }
         };
-        let mut fresh = None;
-        let mut stale = false;
-        if let Some(r) = d.newest {
+        // What arrived since the last release, in order; frames already taken are repeats.
+        let mut got: [Option<Received<SensorFrame>>; 2] = [None, None];
+        for (slot, r) in [d.previous, d.newest].into_iter().enumerate() {
+            let Some(r) = r else { continue };
             let f = r.frame.frame;
             if last_taken.is_some_and(|l| f <= l) {
                 link.sensors.repeated += 1;
-            } else {
-                let expected = last_taken.map_or(0, |l| l + 1);
-                link.sensors.gap_frames += f.saturating_sub(expected);
-                last_taken = Some(f);
-                if f >= k {
-                    age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
-                    fresh = Some(r);
-                } else {
-                    stale = true;
-                }
+                continue;
             }
+            link.sensors.gap_frames += f - last_taken.map_or(0, |l| l + 1);
+            last_taken = Some(f);
+            got[slot] = Some(r);
         }
-        if fresh.is_none() && !stale && stepped.is_some_and(|s| k <= s) {
-            // Frame k was answered early (the plant ran ahead of this release): nothing due.
-            return;
+        let newest = got.iter().flatten().map(|r| r.frame.frame).max();
+        // Answer up to the newest frame number known (k, or later if this release is late);
+        // never a frame already answered.
+        let first = stepped.map_or(0, |s| s + 1);
+        let target = newest.map_or(k, |f| f.max(k));
+        if target < first {
+            return; // frame k was answered at an earlier, late-running release
         }
         link.sensors.superseded += u64::from(d.superseded);
-        // The frame number answered now: k, or a newer one if the plant is ahead.
-        let target = fresh.map_or(k, |r| r.frame.frame.max(k));
-        match (&fresh, stale) {
-            (Some(_), _) => {
-                link.sensors.fresh += 1;
-                without_fresh = 0;
-            }
-            (None, true) => {
-                link.sensors.stale += 1;
-                without_fresh += 1;
-            }
-            (None, false) => {
-                link.sensors.missing += 1;
-                without_fresh += 1;
-            }
+        let frame_of = |j: u64| got.iter().flatten().find(|r| r.frame.frame == j).copied();
+        if let Some(r) = frame_of(k) {
+            link.sensors.fresh += 1;
+            age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
+        } else if newest.is_some_and(|f| f > k) {
+            link.sensors.ahead += 1;
+        } else if newest.is_some() {
+            link.sensors.stale += 1;
+        } else {
+            link.sensors.missing += 1;
         }
+        let measured_any = (first..=target).any(|j| frame_of(j).is_some());
+        without_fresh = if measured_any { 0 } else { without_fresh + 1 };
         let peer = watch.state();
         let peer_lost = !matches!(peer, PeerState::Alive | PeerState::Unknown);
         if link.safe_from_frame.is_none() && (without_fresh >= SAFE_AFTER || peer_lost) {
             link.safe_from_frame = Some(target);
         }
-        let empty = |frame: u64| SensorFrame {
+        let empty = |frame: u64, stu_unit: u32| SensorFrame {
             frame,
             time: frame as f64 * FRAME_PERIOD_S,
             stu_unit,
@@ -515,31 +565,30 @@ pub fn controller(
         let (command, origin) = if link.safe_from_frame.is_some() {
             let c = dfac.safe_command(target, target as f64 * FRAME_PERIOD_S);
             link.safe += 1;
-            push(Kind::Safe, empty(target), c);
+            push(Kind::Safe, empty(target, stu_unit), c);
             (c, 0)
         } else {
-            // Keep the DFAC's time base: predicted steps through skipped frame numbers.
-            let first = stepped.map_or(0, |s| s + 1);
-            for j in first..target {
-                let s = empty(j);
+            // Every frame number from the last answered to the target, so the DFAC's time
+            // base never slips: on the frame received, or predicted on an empty one. Only
+            // the target's command is sent (the others' instants have passed).
+            let mut last = (CommandFrame::default(), 0);
+            for j in first..=target {
+                let (s, kind, origin) = match frame_of(j) {
+                    Some(r) => {
+                        stu_unit = r.frame.stu_unit;
+                        (r.frame, Kind::Measured, r.stamp.origin_ns)
+                    }
+                    None => (empty(j, stu_unit), Kind::Predicted, 0),
+                };
                 let c = dfac.step(&s);
-                link.predicted += 1;
-                push(Kind::Predicted, s, c);
-            }
-            let (s, kind, origin) = match fresh {
-                Some(r) if r.frame.frame == target => {
-                    stu_unit = r.frame.stu_unit;
-                    (r.frame, Kind::Measured, r.stamp.origin_ns)
+                match kind {
+                    Kind::Measured => link.measured += 1,
+                    _ => link.predicted += 1,
                 }
-                _ => (empty(target), Kind::Predicted, 0),
-            };
-            let c = dfac.step(&s);
-            match kind {
-                Kind::Measured => link.measured += 1,
-                _ => link.predicted += 1,
+                push(kind, s, c);
+                last = (c, origin);
             }
-            push(kind, s, c);
-            (c, origin)
+            last
         };
         stepped = Some(target);
         commands.push(command);
@@ -599,12 +648,12 @@ pub fn controller(
 
 fn counters_row(name: &str, c: &LinkCounters) -> String {
     format!(
-        "| {name} | {} | {} | {} | {} | {} | {} |\n",
-        c.fresh, c.stale, c.missing, c.repeated, c.gap_frames, c.superseded
+        "| {name} | {} | {} | {} | {} | {} | {} | {} |\n",
+        c.fresh, c.stale, c.ahead, c.missing, c.repeated, c.gap_frames, c.superseded
     )
 }
 
-const COUNTERS_HEADER: &str = "| frames due | fresh | stale | missing | repeated | gap frames | superseded |\n|---|---|---|---|---|---|---|\n";
+const COUNTERS_HEADER: &str = "| frames due | fresh | stale | ahead | missing | repeated | gap frames | superseded |\n|---|---|---|---|---|---|---|---|\n";
 
 /// The report section of the plant's link in a wall-clock run.
 pub fn link_section(l: &PlantLink) -> String {
@@ -619,6 +668,11 @@ pub fn link_section(l: &PlantLink) -> String {
     if let Some([a, b]) = w.drop_sensor_frames {
         s.push_str(&format!(
             "Fault injected: sensor frames {a}..={b} were not published.\n\n"
+        ));
+    }
+    if let Some([f, ms]) = w.late_plant {
+        s.push_str(&format!(
+            "Fault injected: the plant woke {ms} ms late at frame {f}.\n\n"
         ));
     }
     s.push_str(COUNTERS_HEADER);

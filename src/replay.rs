@@ -122,21 +122,6 @@ impl Recorder {
     }
 }
 
-/// A frame read back.
-fn frame<T: Copy + Default + AsBytes>(bytes: &[u8]) -> T {
-    let mut v = T::default();
-    // SAFETY: T is one of the padding-free repr(C) frames (AsBytes), every bit pattern of its
-    // u64/u32/f64 fields is valid, and `bytes` has exactly size_of::<T>() bytes.
-    unsafe {
-        core::ptr::copy_nonoverlapping(
-            bytes.as_ptr(),
-            (&mut v as *mut T).cast::<u8>(),
-            core::mem::size_of::<T>(),
-        );
-    }
-    v
-}
-
 /// A log read back: the scenario, the frames, and the first defect if any.
 pub struct Log {
     /// Resolved scenario TOML of the recorded run.
@@ -234,8 +219,8 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
         };
         records.push(Record {
             kind,
-            sensors: frame::<SensorFrame>(s),
-            command: frame::<CommandFrame>(c),
+            sensors: SensorFrame::from_bytes(s).expect("sensor-frame size"),
+            command: CommandFrame::from_bytes(c).expect("command-frame size"),
         });
         off += RECORD;
     }

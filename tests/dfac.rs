@@ -838,12 +838,14 @@ mod pil {
     }
 
     /// Wall-clock PIL at 50 ms frames (25 ms controller offset), 60 frames: nominal, a 2-frame
-    /// sensor-link loss (the DFAC predicts through it) and a 4-frame loss (safe mode from the
-    /// third missing frame, latched). All three at once, with the in-process reference.
+    /// sensor-link loss (the DFAC predicts through it), a 4-frame loss (safe mode from the
+    /// third missing frame, latched) and a plant waking 30 ms late once (the controller
+    /// predicts that frame; the plant still applies every command over its own interval).
+    /// All four at once, with the in-process reference.
     #[test]
     fn wall_clock_pil_matches_lockstep_when_on_time_and_replays_every_fault_exactly() {
         let dir = temp_dir("wall");
-        let start = |name: &str, drop: Option<&str>| {
+        let start = |name: &str, fault: Option<[&str; 2]>| {
             let mut c = dfac();
             c.args([
                 "pil",
@@ -858,8 +860,8 @@ mod pil {
                 "--out",
             ])
             .arg(dir.join(name));
-            if let Some(d) = drop {
-                c.args(["--drop-sensor-frames", d]);
+            if let Some(f) = fault {
+                c.args(f);
             }
             c.stdout(Stdio::piped())
                 .stderr(Stdio::piped())
@@ -868,8 +870,9 @@ mod pil {
         };
         let runs = [
             ("nominal", None),
-            ("drop2", Some("20..21")),
-            ("drop4", Some("30..33")),
+            ("drop2", Some(["--drop-sensor-frames", "20..21"])),
+            ("drop4", Some(["--drop-sensor-frames", "30..33"])),
+            ("late", Some(["--late-plant", "20:30"])),
         ];
         let children: Vec<_> = runs.iter().map(|(n, d)| (n, start(n, *d))).collect();
         let o = dfac()
@@ -952,6 +955,26 @@ mod pil {
                 (ita, [0.0; 8])
             );
         }
+
+        // The plant 30 ms late at frame 20: the controller, released at 25 ms, finds nothing
+        // and predicts frame 20; the plant, waking at 30 ms, finds command 19 (due) and 20
+        // together, applies 19 and keeps 20 for the next release: no command missed.
+        let s = summary(&dir.join("late"), "summary.json");
+        let link = &s["pil_link"]["commands"];
+        assert_eq!(
+            (link["fresh"].as_u64(), link["superseded"].as_u64()),
+            (Some(60), Some(1)),
+            "{link}"
+        );
+        let c = summary(&dir.join("late"), "controller.json");
+        let l = &c["link"];
+        assert_eq!(
+            (l["sensors"]["missing"].as_u64(), l["predicted"].as_u64()),
+            (Some(1), Some(1)),
+            "{l}"
+        );
+        let log = dfac::replay::read(&dir.join("late").join("sensors.log")).unwrap();
+        assert_eq!(log.records[20].kind, Predicted);
         std::fs::remove_dir_all(dir).ok();
     }
 }

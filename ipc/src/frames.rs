@@ -132,6 +132,9 @@ pub struct TruthFrame {
 pub trait AsBytes: Copy {
     /// The frame's bytes in memory order (native endianness).
     fn as_bytes(&self) -> &[u8];
+    /// The frame whose bytes these are (as written by [`AsBytes::as_bytes`] on a host of the
+    /// same endianness); `None` when the length is not the frame's size.
+    fn from_bytes(bytes: &[u8]) -> Option<Self>;
 }
 
 macro_rules! pod {
@@ -148,6 +151,15 @@ macro_rules! pod {
                         core::mem::size_of::<$t>(),
                     )
                 }
+            }
+            fn from_bytes(bytes: &[u8]) -> Option<Self> {
+                if bytes.len() != core::mem::size_of::<$t>() {
+                    return None;
+                }
+                // SAFETY: `$t` is made only of u64/u32/f64 fields, for which every bit pattern
+                // is valid, has no padding, and `bytes` holds exactly its size; the read is
+                // unaligned-safe.
+                Some(unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<$t>()) })
             }
         }
     };
@@ -177,5 +189,8 @@ mod tests {
         let t0 = t;
         t.mta_actual[N_MTA - 1] = 1.0;
         assert_ne!(t0.as_bytes(), t.as_bytes());
+        // Round trip through bytes, and a wrong length is refused.
+        assert_eq!(TruthFrame::from_bytes(t.as_bytes()), Some(t));
+        assert_eq!(CommandFrame::from_bytes(&after.as_bytes()[1..]), None);
     }
 }

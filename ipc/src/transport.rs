@@ -174,8 +174,11 @@ pub struct Received<T> {
 pub struct Drained<T> {
     /// The newest frame waiting, if any.
     pub newest: Option<Received<T>>,
+    /// The one taken just before it in the same drain, if any (the link holds two: a reader
+    /// that woke late finds the frame it was due together with the next one).
+    pub previous: Option<Received<T>>,
     /// Frames taken in the same drain before the newest (arrived since the last drain but
-    /// superseded).
+    /// superseded), `previous` included.
     pub superseded: u32,
 }
 
@@ -444,14 +447,17 @@ where
         self.receive_stamped(wait, give_up).map(|r| r.frame)
     }
 
-    /// Take every frame waiting, without blocking: the newest, and how many it superseded.
+    /// Take every frame waiting, without blocking: the newest, the one before it, and how
+    /// many were superseded.
     pub fn drain(&self) -> Result<Drained<In>, TransportError> {
         let mut d = Drained {
             newest: None,
+            previous: None,
             superseded: 0,
         };
         while let Some(r) = self.try_receive()? {
-            if d.newest.replace(r).is_some() {
+            if let Some(p) = d.newest.replace(r) {
+                d.previous = Some(p);
                 d.superseded += 1;
             }
         }

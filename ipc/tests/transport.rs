@@ -163,6 +163,7 @@ fn wall_clock_link_overwrites_the_oldest_and_stamps_every_frame() {
     let d = c.drain().unwrap();
     let r = d.newest.expect("a frame");
     assert_eq!((r.frame.frame, d.superseded), (4, 1));
+    assert_eq!(d.previous.map(|p| p.frame.frame), Some(3));
     assert_eq!(r.stamp.origin_ns, 1004);
     assert!(before <= r.stamp.sent_ns && r.stamp.sent_ns <= r.taken_ns);
     assert_eq!(c.drain().unwrap().newest, None, "drained");

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Wall-clock PIL: plant and controller processes, each on its own executive on
+# CLOCK_MONOTONIC at 100 ms, SCHED_FIFO 80, memory locked, pinned to CPUs 0 and 1, for
+# DURATION simulated (= wall) seconds. Prints the link counters (missed frames) of both
+# sides, the latency distributions, both executives' release latency, and the hypervisor
+# steal time during the run (/proc/stat), which no priority can prevent.
+# Usage: scripts/pil-wall-clock.sh [DURATION_S=600] [OUT=runs/pil-wall-clock-<UTC>]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+dur=${1:-600}
+out=${2:-runs/pil-wall-clock-$(date -u +%Y%m%dT%H%M%S)}
+cargo build --release -q
+steal() { awk '/^cpu /{print $9}' /proc/stat; }
+s0=$(steal)
+target/release/dfac pil --wall-clock --duration "$dur" --fifo 80 --mlock \
+  --plant-cpu 0 --controller-cpu 1 --quiet --out "$out" >/dev/null 2>&1 || true
+s1=$(steal)
+python3 - "$out" "$s0" "$s1" "$(getconf CLK_TCK)" <<'PY'
+import json, sys
+out, s0, s1, hz = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+s = json.load(open(f"{out}/summary.json"))
+c = json.load(open(f"{out}/controller.json"))
+l = s["pil_link"]
+ms = lambda d, k: d[k] / 1e6
+def counters(name, x):
+    print(f"{name}: fresh {x['fresh']}, stale {x['stale']}, ahead {x['ahead']}, missing {x['missing']}, "
+          f"repeated {x['repeated']}, gap frames {x['gap_frames']}")
+counters("commands at the plant", l["commands"])
+counters("sensor frames at the controller", c["link"]["sensors"])
+print(f"safe-mode frames {c['link']['safe']}, predicted {c['link']['predicted']}, log records dropped {c['link']['records_dropped']}")
+for name, d in [("end to end (sample -> command applied)", l["end_to_end"]),
+                ("sample -> command published", l["sample_to_command"]),
+                ("sample -> sensor frame published", l["sample_to_publish"])]:
+    print(f"{name}: n {d['count']}, min {ms(d,'min_ns'):.3f} ms, p50 {ms(d,'p50_ns'):.3f}, p99 {ms(d,'p99_ns'):.3f}, "
+          f"p99.99 {ms(d,'p9999_ns'):.3f}, max {ms(d,'max_ns'):.3f}")
+t = json.load(open(f"{out}/timing.json"))
+for who, tr in [("plant", t), ("controller", c["timing"])]:
+    r = tr["release_latency"]
+    print(f"{who} release latency: p50 {r['p50_ns']/1e3:.1f} us, p99 {r['p99_ns']/1e3:.1f} us, max {r['max_ns']/1e3:.1f} us; rt {tr['rt']['fifo']['status']}")
+print(f"steal time during the run: {(s1 - s0) / hz:.2f} s (all CPUs)")
+print(f"results in {out}")
+PY
