@@ -3,6 +3,7 @@
 //! report. The binary (`main.rs`) parses the command line and maps errors to exit codes.
 #![deny(missing_docs)]
 
+pub mod monitor;
 pub mod pil;
 pub mod replay;
 pub mod report;

@@ -253,6 +253,10 @@ enum Command {
         /// Wall clock: the plant wakes MS late at frame FRAME (fault injection).
         #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
         late_plant: Option<[u64; 2]>,
+        /// Run identifier (iceoryx2 service prefix; `dfac monitor --run-id` attaches to it);
+        /// default: a fresh one, printed at start.
+        #[arg(long)]
+        run_id: Option<String>,
         /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
         /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
         #[arg(long, default_value_t = 50)]
@@ -263,6 +267,18 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Attach to a running PIL run's live telemetry and print it until the plant ends.
+    Monitor {
+        /// The run (printed by `dfac pil`, or given to it with --run-id).
+        #[arg(long)]
+        run_id: String,
+        /// Print every N-th frame (10 = once per simulated second).
+        #[arg(long, value_name = "N", default_value_t = 10)]
+        every: u64,
+        /// Wait at most this long for the plant to appear, s.
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        wait_s: f64,
     },
     /// Print or check scenarios.
     Scenario {
@@ -431,6 +447,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             controller_cpu,
             drop_sensor_frames,
             late_plant,
+            run_id,
             spin_us,
             out,
             quiet,
@@ -449,7 +466,33 @@ fn run(cli: Cli) -> Result<(), Failure> {
             } else {
                 None
             };
-            pil(&scenario, spin_us, wall, out, quiet)
+            pil(&scenario, spin_us, wall, run_id, out, quiet)
+        }
+        Command::Monitor {
+            run_id,
+            every,
+            wait_s,
+        } => {
+            if !(wait_s.is_finite() && wait_s >= 0.0) {
+                return Err(Failure(
+                    2,
+                    anyhow::anyhow!("--wait-s {wait_s}: must be a finite number of seconds >= 0"),
+                ));
+            }
+            let w = dfac::monitor::watch(
+                &run_id,
+                every,
+                Duration::from_secs_f64(wait_s),
+                &mut std::io::stdout().lock(),
+            )
+            .map_err(|e| Failure(4, e))?;
+            eprintln!(
+                "dfac monitor: {} frames received, {} lost, last frame {}",
+                w.frames,
+                w.lost,
+                w.last.map_or("-".into(), |f| f.to_string())
+            );
+            Ok(())
         }
     }
 }
@@ -568,6 +611,7 @@ fn pil(
     scenario: &ScenarioArgs,
     spin_us: u64,
     wall: Option<PilWall>,
+    run_id: Option<String>,
     out: Option<PathBuf>,
     quiet: bool,
 ) -> Result<(), Failure> {
@@ -576,7 +620,9 @@ fn pil(
     let exe = std::env::current_exe()
         .context("locating the dfac executable")
         .map_err(|e| Failure(3, e))?;
-    let run_id = format!("{}-{}", std::process::id(), dfac::runner::utc_stamp());
+    let run_id =
+        run_id.unwrap_or_else(|| format!("{}-{}", std::process::id(), dfac::runner::utc_stamp()));
+    eprintln!("dfac pil: run id {run_id} (watch it live: dfac monitor --run-id {run_id})");
     let mut common: Vec<String> = Vec::new();
     if let Some(f) = &scenario.scenario {
         common.extend(["--scenario".into(), f.display().to_string()]);

@@ -322,6 +322,15 @@ pub fn plant(
         let dropped = wc
             .drop_sensor_frames
             .is_some_and(|[a, b]| (a..=b).contains(&k));
+        if k < n {
+            // Telemetry of frame k for monitors (a dropped sensor frame is a link fault; the
+            // truth is still published).
+            let truth = frames.last().map_or(&t0, |f| &f.2);
+            if let Err(e) = side.publish_telemetry(truth, woke) {
+                *error = Some(anyhow::Error::new(e).context(format!("telemetry frame {k}")));
+                return;
+            }
+        }
         if k < n && !dropped {
             if let Err(e) = side.send_from(&sensors, woke) {
                 *error = Some(anyhow::Error::new(e).context(format!("sensor frame {k}")));

@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use dfac_executive::{Config, CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
 use dfac_ipc::transport::{ControllerSide, Link, PlantSide, Wait};
-use dfac_ipc::{CommandFrame, SensorFrame};
+use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
 use dfac_tasks::Dfac;
@@ -83,6 +83,7 @@ fn lockstep_executive<'a, T: dfac_executive::Task<Bus> + 'a>(
 /// What the executive's task reads and writes at frame boundaries.
 struct Bus {
     sensors: SensorFrame,
+    truth: TruthFrame,
     command: CommandFrame,
     error: Option<anyhow::Error>,
 }
@@ -132,11 +133,15 @@ pub enum Law {
 pub const GIVE_UP: Duration = Duration::from_secs(30);
 
 impl Law {
-    fn step(&mut self, s: &SensorFrame) -> anyhow::Result<CommandFrame> {
+    /// The command for sensor frame `s` (`t`: its truth, published as live telemetry when the
+    /// law is remote).
+    fn step(&mut self, s: &SensorFrame, t: &TruthFrame) -> anyhow::Result<CommandFrame> {
         Ok(match self {
             Law::Open(l) => l.step(s),
             Law::Dfac(d) => d.step(s),
             Law::Remote(side, wait) => {
+                side.publish_telemetry(t, 0)
+                    .map_err(|e| anyhow::Error::new(e).context("publishing telemetry"))?;
                 side.send(s)?;
                 let c = side.receive(wait, GIVE_UP)?;
                 anyhow::ensure!(
@@ -225,10 +230,11 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
     hashes.telemetry(&sensors, &truth);
     let mut bus = Bus {
         sensors,
+        truth,
         command: CommandFrame::default(),
         error: None,
     };
-    let mut control = |_frame: u64, b: &mut Bus| match law.step(&b.sensors) {
+    let mut control = |_frame: u64, b: &mut Bus| match law.step(&b.sensors, &b.truth) {
         Ok(c) => b.command = c,
         Err(e) => b.error = Some(e),
     };
@@ -250,6 +256,7 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
             w.row(&s, &cmd, &t).context("writing telemetry.csv")?;
         }
         bus.sensors = s;
+        bus.truth = t;
         if i % 600 == 0 {
             pb.set_position(i);
             pb.set_message(format!("{:.2} h", t.time / 3600.0));
@@ -339,6 +346,7 @@ pub fn pil_controller(
         .context("waiting for the plant process")?;
     let mut bus = Bus {
         sensors: SensorFrame::default(),
+        truth: TruthFrame::default(),
         command: CommandFrame::default(),
         error: None,
     };

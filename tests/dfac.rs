@@ -790,6 +790,14 @@ mod pil {
         if wall_clock && victim == "plant" {
             assert!(err.contains("safe mode from frame"), "{err}");
         }
+        // The survivor cleaned the dead node's leftovers (iceoryx2 dead-node cleanup): the
+        // registry no longer lists it, dead or alive.
+        let node = format!("dfac/{run_id}/{victim}");
+        assert_eq!(
+            dfac_ipc::transport::node_state(&node),
+            dfac_ipc::transport::PeerState::Gone,
+            "{node} left behind"
+        );
         dir
     }
 
@@ -830,6 +838,57 @@ mod pil {
     #[test]
     fn wall_clock_plant_detects_a_killed_controller() {
         let dir = kill_and_watch("controller", true);
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn a_monitor_sees_every_frame_of_a_wall_clock_run_live() {
+        let dir = temp_dir("monitor");
+        let run_id = format!("monitor-{}", std::process::id());
+        let pil = dfac()
+            .args([
+                "pil",
+                "--wall-clock",
+                "--period-ms",
+                "20",
+                "--duration",
+                "4",
+            ])
+            .args([
+                "--start-delay-ms",
+                "500",
+                "--quiet",
+                "--run-id",
+                &run_id,
+                "--out",
+            ])
+            .arg(dir.join("r"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let o = dfac()
+            .args([
+                "monitor", "--run-id", &run_id, "--every", "1", "--wait-s", "20",
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{err}");
+        // Attached before frame 0 (500 ms start-up), 20 ms frames, a 64-frame buffer read
+        // every 20 ms: every frame of the 40, in order, none lost.
+        assert!(
+            err.contains("40 frames received, 0 lost, last frame 39"),
+            "{err}"
+        );
+        let out = String::from_utf8_lossy(&o.stdout);
+        let frames: Vec<u64> = out
+            .lines()
+            .skip(1)
+            .map(|l| l.split('\t').next().unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(frames, (0..40).collect::<Vec<_>>());
+        pil.wait_with_output().unwrap();
         std::fs::remove_dir_all(dir).ok();
     }
 

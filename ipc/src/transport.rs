@@ -240,6 +240,110 @@ where
     out_name: String,
     in_name: String,
     peer: String,
+    /// The plant's live telemetry (None at the controller).
+    telemetry: Option<Telemetry>,
+}
+
+/// The telemetry service `dfac/<run>/telemetry`: the plant publishes every frame's truth for
+/// monitors that come and go. A history of [`TELEMETRY_HISTORY`] frames for a monitor that
+/// attaches while another is attached, safe overflow so a slow monitor loses frames (it sees
+/// the gap in the frame numbers) and never slows the plant.
+struct Telemetry {
+    service: PortFactory<Srv, TruthFrame, Stamp>,
+    publisher: Publisher<Srv, TruthFrame, Stamp>,
+}
+
+/// Frames of telemetry history a monitor gets when it attaches.
+pub const TELEMETRY_HISTORY: usize = 10;
+/// Frames of telemetry a monitor's buffer holds between its reads.
+pub const TELEMETRY_BUFFER: usize = 64;
+/// Monitors that may attach to one run at once.
+pub const MAX_MONITORS: usize = 8;
+
+fn telemetry_service(
+    node: &Node<Srv>,
+    name: &str,
+) -> Result<PortFactory<Srv, TruthFrame, Stamp>, TransportError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<TruthFrame>()
+        .user_header::<Stamp>()
+        .history_size(TELEMETRY_HISTORY)
+        .subscriber_max_buffer_size(TELEMETRY_BUFFER)
+        .enable_safe_overflow(true)
+        .subscriber_max_borrowed_samples(1)
+        .max_publishers(1)
+        .max_subscribers(MAX_MONITORS)
+        .max_nodes(MAX_MONITORS + 1)
+        .open_or_create()
+        .map_err(|e| setup("service", name)(format!("{e:?}")))
+}
+
+/// A monitor of run `run`'s telemetry (any process, any number up to [`MAX_MONITORS`]).
+pub struct Monitor {
+    node: Node<Srv>,
+    service: PortFactory<Srv, TruthFrame, Stamp>,
+    subscriber: Subscriber<Srv, TruthFrame, Stamp>,
+    plant: String,
+}
+
+impl Monitor {
+    /// Attach to run `run` as monitor `me` (a name unique among the run's monitors).
+    pub fn open(run: &str, me: &str) -> Result<Self, TransportError> {
+        let node_name = format!("dfac/{run}/monitor-{me}");
+        let node = NodeBuilder::new()
+            .config(config())
+            .name(
+                &NodeName::new(&node_name).map_err(|e| TransportError::Name {
+                    name: node_name.clone(),
+                    reason: format!("{e:?}"),
+                })?,
+            )
+            .create::<Srv>()
+            .map_err(|e| setup("node", &node_name)(format!("{e:?}")))?;
+        let name = format!("dfac/{run}/telemetry");
+        let service = telemetry_service(&node, &name)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(TELEMETRY_BUFFER)
+            .create()
+            .map_err(|e| setup("subscriber", &name)(format!("{e:?}")))?;
+        Ok(Self {
+            node,
+            service,
+            subscriber,
+            plant: format!("dfac/{run}/plant"),
+        })
+    }
+
+    /// Whether the plant's telemetry publisher is there.
+    pub fn plant_connected(&self) -> bool {
+        self.service.dynamic_config().number_of_publishers() > 0
+    }
+
+    /// What the node registry says of the plant.
+    pub fn plant_state(&self) -> PeerState {
+        let st = peer_state(&self.plant);
+        if st == PeerState::Dead {
+            let _ = self.node.try_cleanup_dead_nodes();
+        }
+        st
+    }
+
+    /// The next telemetry frame waiting, if any (never blocks).
+    pub fn try_next(&self) -> Result<Option<Received<TruthFrame>>, TransportError> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => Ok(Some(Received {
+                frame: *s.payload(),
+                stamp: *s.user_header(),
+                taken_ns: mono_ns(),
+            })),
+            Ok(None) => Ok(None),
+            Err(e) => Err(TransportError::Receive {
+                service: format!("dfac/{}/telemetry", self.plant.trim_end_matches("/plant")),
+                reason: format!("{e:?}"),
+            }),
+        }
+    }
 }
 
 /// The plant's end.
@@ -319,7 +423,21 @@ where
             .listener_builder()
             .create()
             .map_err(|e| setup("listener", &in_name)(format!("{e:?}")))?;
+        let telemetry = match role {
+            Role::Controller => None,
+            Role::Plant => {
+                let name = format!("dfac/{run}/telemetry");
+                let service = telemetry_service(&node, &name)?;
+                let publisher = service
+                    .publisher_builder()
+                    .max_loaned_samples(1)
+                    .create()
+                    .map_err(|e| setup("publisher", &name)(format!("{e:?}")))?;
+                Some(Telemetry { service, publisher })
+            }
+        };
         Ok(Self {
+            telemetry,
             node,
             out_service,
             in_service,
@@ -518,6 +636,10 @@ where
 
     /// The error for a peer found in `state` (dead or gone).
     pub fn gone(&self, state: PeerState) -> TransportError {
+        if state == PeerState::Dead {
+            // Its leftovers (shared memory, node entry) go now, not at the next start.
+            let _ = self.node.try_cleanup_dead_nodes();
+        }
         TransportError::PeerGone {
             peer: self.peer.clone(),
             reason: match state {
@@ -544,6 +666,47 @@ pub enum PeerState {
     Dead,
     /// Not registered (exited, or never started).
     Gone,
+}
+
+impl PlantSide {
+    /// Publish one frame of live telemetry (truth of frame i, sampled at `origin_ns`) for
+    /// the run's monitors. Never blocks; a slow monitor loses the oldest frames. With no
+    /// monitor attached it only reads the subscriber count (so the first monitor to attach
+    /// gets no history: the lockstep PIL's speed matters more).
+    pub fn publish_telemetry(
+        &self,
+        truth: &TruthFrame,
+        origin_ns: u64,
+    ) -> Result<(), TransportError> {
+        let Some(t) = &self.telemetry else {
+            return Ok(());
+        };
+        if t.service.dynamic_config().number_of_subscribers() == 0 {
+            return Ok(());
+        }
+        let err = |reason: String| TransportError::Send {
+            service: self.out_name.replace("/sensors", "/telemetry"),
+            reason,
+        };
+        let mut sample = t
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("{e:?}")))?;
+        *sample.user_header_mut() = Stamp {
+            origin_ns,
+            sent_ns: mono_ns(),
+        };
+        sample
+            .write_payload(*truth)
+            .send()
+            .map(|_| ())
+            .map_err(|e| err(format!("{e:?}")))
+    }
+}
+
+/// What the node registry says of node `name` (`dfac/<run>/plant`, `.../controller`).
+pub fn node_state(name: &str) -> PeerState {
+    peer_state(name)
 }
 
 fn peer_state(peer: &str) -> PeerState {
