@@ -42,9 +42,11 @@
 //!   applied command is held (zero-order hold), counted.
 //! * A dead or vanished controller before the last frame ends the run with an error.
 //!
-//! Nothing on either real-time path does I/O or allocates: frames and per-frame stamps go to
-//! buffers sized at start, the controller's log to a [`BackgroundRecorder`] thread, liveness
-//! comes from a [`dfac_ipc::transport::PeerWatch`] thread; files are written after the run.
+//! Nothing of ours on either real-time path does I/O or allocates: frames and per-frame stamps
+//! go to buffers sized at start, the controller's log to a [`BackgroundRecorder`] thread,
+//! liveness comes from a [`dfac_ipc::transport::PeerWatch`] thread; files are written after
+//! the run. iceoryx2 0.10.0 allocates one small block per published sample (upstream issue
+//! eclipse-iceoryx/iceoryx2#101); `tests/alloc_free.rs` counts both.
 
 use std::path::Path;
 use std::time::Duration;

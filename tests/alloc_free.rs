@@ -86,3 +86,86 @@ fn plant_step_allocates_nothing_after_start_up() {
     counting(false);
     assert_eq!(allocs(), 0, "plant allocated during 2000 frames");
 }
+
+/// The wall-clock PIL's real-time operations on the link, as the plant and controller tasks do
+/// them each frame (telemetry to an attached monitor, sensors, drain, the DFAC, the command,
+/// the log queue, the liveness flag). Both sides in this one thread (ports are per thread, not
+/// per process); the monitor reads outside the count.
+///
+/// Ours allocate nothing after start-up. iceoryx2 0.10.0 itself allocates exactly one small
+/// block per published sample: `Publisher::loan_uninit` wraps each sample's state in a
+/// reference-counted heap object (`ChunkMutSharedState`; upstream eclipse-iceoryx/iceoryx2
+/// issue #101, custom allocators for it came after 0.10.0). That is counted exactly here, so
+/// an allocation of ours on the path, or the upstream one going away, fails this test.
+#[test]
+fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
+    use dfac_ipc::transport::{ControllerSide, Link, Monitor, PlantSide};
+    let run = format!("alloc-{}", std::process::id());
+    let scn = dfac::scenario::Scenario::default_scenario();
+    let mut plant = dfac_sim::Plant::new(&scn.plant, 3).unwrap();
+    let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config().unwrap()).unwrap();
+    let p = PlantSide::plant(&run, Link::WallClock).unwrap();
+    let c = ControllerSide::controller(&run, Link::WallClock).unwrap();
+    let monitor = Monitor::open(&run, "alloc").unwrap();
+    p.connect(std::time::Duration::from_secs(10)).unwrap();
+    c.connect(std::time::Duration::from_secs(10)).unwrap();
+    let watch = c.watch(std::time::Duration::from_millis(10)).unwrap();
+    let dir = std::env::temp_dir().join(format!("dfac-alloc-{}", std::process::id()));
+    let mut rec =
+        dfac::replay::BackgroundRecorder::create(&dir.join("log"), &scn.to_toml()).unwrap();
+    let (mut s, mut t) = plant.initial();
+    // Allocations of (the three publishes, everything else) over the counted frames.
+    let (mut publishes, mut ours) = (0usize, 0usize);
+    let mut applied = 0u64;
+    let mut frame = |count: bool| {
+        counting(count);
+        let mut mark = allocs();
+        let mut take = |publish: bool| {
+            let now = allocs();
+            if publish {
+                publishes += now - mark;
+            } else {
+                ours += now - mark;
+            }
+            mark = now;
+        };
+        p.publish_telemetry(&t, 1).unwrap();
+        take(true);
+        p.send_from(&s, 1).unwrap();
+        take(true);
+        let got = c.drain().unwrap().newest.expect("sensor frame");
+        let cmd = dfac.step(&got.frame);
+        rec.push(dfac::replay::Record {
+            kind: dfac::replay::Kind::Measured,
+            sensors: got.frame,
+            command: cmd,
+        });
+        let _ = watch.state();
+        take(false);
+        c.send_from(&cmd, got.stamp.origin_ns).unwrap();
+        take(true);
+        let back = p.drain().unwrap().newest.expect("command");
+        take(false);
+        counting(false);
+        applied += back.frame.frame;
+        (s, t) = plant.step(&back.frame);
+        while monitor.try_next().unwrap().is_some() {}
+    };
+    // Warm-up, not counted (allocs() only moves while counting).
+    for _ in 0..200 {
+        frame(false);
+    }
+    for _ in 0..2000 {
+        frame(true);
+    }
+    drop(frame);
+    assert!(applied > 0);
+    assert_eq!(ours, 0, "our part of the link allocated during 2000 frames");
+    assert_eq!(
+        publishes,
+        3 * 2000,
+        "iceoryx2: one allocation per published sample"
+    );
+    rec.finish().unwrap();
+    std::fs::remove_dir_all(dir).ok();
+}
