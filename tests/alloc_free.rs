@@ -158,7 +158,6 @@ fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
     for _ in 0..2000 {
         frame(true);
     }
-    drop(frame);
     assert!(applied > 0);
     assert_eq!(ours, 0, "our part of the link allocated during 2000 frames");
     assert_eq!(
