@@ -66,10 +66,18 @@ struct WallArgs {
     /// Pin the executive thread to this CPU.
     #[arg(long, value_name = "C")]
     cpu: Option<usize>,
-    /// Wall-clock plant: do not publish sensor frames FIRST..LAST (inclusive), a lost link.
+    #[command(flatten)]
+    faults: Faults,
+}
+
+/// Fault injection at the plant of a wall-clock PIL run.
+#[derive(clap::Args, Clone, Copy)]
+struct Faults {
+    /// Wall clock: the plant does not publish sensor frames FIRST..LAST (inclusive), a lost
+    /// link.
     #[arg(long, value_name = "FIRST..LAST", value_parser = frame_range)]
     drop_sensor_frames: Option<[u64; 2]>,
-    /// Wall-clock plant: wake MS late at frame FRAME (as if preempted).
+    /// Wall clock: the plant wakes MS late at frame FRAME (as if preempted).
     #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
     late_plant: Option<[u64; 2]>,
 }
@@ -146,8 +154,8 @@ impl WallArgs {
                 lock_memory: self.timing.mlock,
                 cpu: self.cpu,
             },
-            drop_sensor_frames: self.drop_sensor_frames,
-            late_plant: self.late_plant,
+            drop_sensor_frames: self.faults.drop_sensor_frames,
+            late_plant: self.faults.late_plant,
         }))
     }
 }
@@ -247,12 +255,8 @@ enum Command {
         /// Wall clock: pin the controller's executive thread to this CPU.
         #[arg(long, value_name = "C")]
         controller_cpu: Option<usize>,
-        /// Wall clock: the plant does not publish sensor frames FIRST..LAST (fault injection).
-        #[arg(long, value_name = "FIRST..LAST", value_parser = frame_range)]
-        drop_sensor_frames: Option<[u64; 2]>,
-        /// Wall clock: the plant wakes MS late at frame FRAME (fault injection).
-        #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
-        late_plant: Option<[u64; 2]>,
+        #[command(flatten)]
+        faults: Faults,
         /// Run identifier (iceoryx2 service prefix; `dfac monitor --run-id` attaches to it);
         /// default: a fresh one, printed at start.
         #[arg(long)]
@@ -445,8 +449,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             fifo,
             plant_cpu,
             controller_cpu,
-            drop_sensor_frames,
-            late_plant,
+            faults,
             run_id,
             spin_us,
             out,
@@ -460,8 +463,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     fifo,
                     plant_cpu,
                     controller_cpu,
-                    drop_sensor_frames,
-                    late_plant,
+                    faults,
                 })
             } else {
                 None
@@ -519,8 +521,7 @@ struct PilWall {
     fifo: Option<i32>,
     plant_cpu: Option<usize>,
     controller_cpu: Option<usize>,
-    drop_sensor_frames: Option<[u64; 2]>,
-    late_plant: Option<[u64; 2]>,
+    faults: Faults,
 }
 
 /// Run the plant with a law in this process (or answered by a controller process), write the
@@ -689,10 +690,10 @@ fn pil(
         out_dir.join("sensors.log").display().to_string(),
     ]);
     let mut controller = spawn("controller", &controller_wall)?;
-    if let Some([a, b]) = wall.as_ref().and_then(|w| w.drop_sensor_frames) {
+    if let Some([a, b]) = wall.as_ref().and_then(|w| w.faults.drop_sensor_frames) {
         plant_wall.extend(["--drop-sensor-frames".into(), format!("{a}..{b}")]);
     }
-    if let Some([f, ms]) = wall.as_ref().and_then(|w| w.late_plant) {
+    if let Some([f, ms]) = wall.as_ref().and_then(|w| w.faults.late_plant) {
         plant_wall.extend(["--late-plant".into(), format!("{f}:{ms}")]);
     }
     let mut plant_args = std::mem::take(&mut plant_wall);

@@ -896,9 +896,9 @@ mod pil {
         serde_json::from_str(&std::fs::read_to_string(dir.join(file)).unwrap()).unwrap()
     }
 
-    /// Wall-clock PIL at 50 ms frames (25 ms controller offset), 60 frames: nominal, a 2-frame
+    /// Wall-clock PIL at 100 ms frames (50 ms controller offset), 60 frames: nominal, a 2-frame
     /// sensor-link loss (the DFAC predicts through it), a 4-frame loss (safe mode from the
-    /// third missing frame, latched) and a plant waking 30 ms late once (the controller
+    /// third missing frame, latched) and a plant waking 75 ms late once (the controller
     /// predicts that frame; the plant still applies every command over its own interval).
     /// All four at once, with the in-process reference.
     #[test]
@@ -910,7 +910,7 @@ mod pil {
                 "pil",
                 "--wall-clock",
                 "--period-ms",
-                "50",
+                "100",
                 "--start-delay-ms",
                 "500",
                 "--duration",
@@ -931,7 +931,7 @@ mod pil {
             ("nominal", None),
             ("drop2", Some(["--drop-sensor-frames", "20..21"])),
             ("drop4", Some(["--drop-sensor-frames", "30..33"])),
-            ("late", Some(["--late-plant", "20:30"])),
+            ("late", Some(["--late-plant", "20:75"])),
         ];
         let children: Vec<_> = runs.iter().map(|(n, d)| (n, start(n, *d))).collect();
         let o = dfac()
@@ -963,15 +963,15 @@ mod pil {
                 "{name}: {r:?}"
             );
         }
-        // Nominal: every frame on time (25 ms of slack per frame), so the command stream is
+        // Nominal: every frame on time (50 ms of slack per frame), so the command stream is
         // the lockstep one, bit for bit.
         let s = summary(&dir.join("nominal"), "summary.json");
         let link = &s["pil_link"]["commands"];
         assert_eq!(link["fresh"], 60, "{link}");
         assert_eq!(hash(&dir.join("nominal")), hash(&dir.join("run")));
         let e2e = s["pil_link"]["end_to_end"]["p50_ns"].as_u64().unwrap();
-        // Applied at the plant's next release: one 50 ms frame after the sample.
-        assert!((49_000_000..51_000_000).contains(&e2e), "{e2e}");
+        // Applied at the plant's next release: one 100 ms frame after the sample.
+        assert!((99_000_000..101_000_000).contains(&e2e), "{e2e}");
         let report = std::fs::read_to_string(dir.join("nominal").join("report.md")).unwrap();
         assert!(
             report.contains("## Wall-clock PIL link") && report.contains("## Controller process")
@@ -1015,9 +1015,10 @@ mod pil {
             );
         }
 
-        // The plant 30 ms late at frame 20: the controller, released at 25 ms, finds nothing
-        // and predicts frame 20; the plant, waking at 30 ms, finds command 19 (due) and 20
-        // together, applies 19 and keeps 20 for the next release: no command missed.
+        // The plant 75 ms late at frame 20: the controller, released at 50 ms, finds nothing
+        // and predicts frame 20; the plant, waking at 75 ms, finds command 19 (due) and 20
+        // together, applies 19 and keeps 20 for the next release: no command missed (25 ms
+        // of slack on either side).
         let s = summary(&dir.join("late"), "summary.json");
         let link = &s["pil_link"]["commands"];
         assert_eq!(

@@ -217,6 +217,18 @@ fn setup<'a>(what: &'static str, name: &'a str) -> impl FnOnce(String) -> Transp
     }
 }
 
+fn create_node(name: &str) -> Result<Node<Srv>, TransportError> {
+    let node_name = NodeName::new(name).map_err(|e| TransportError::Name {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    })?;
+    NodeBuilder::new()
+        .config(config())
+        .name(&node_name)
+        .create::<Srv>()
+        .map_err(|e| setup("node", name)(format!("{e:?}")))
+}
+
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(name).map_err(|e| TransportError::Name {
         name: name.to_string(),
@@ -289,17 +301,7 @@ pub struct Monitor {
 impl Monitor {
     /// Attach to run `run` as monitor `me` (a name unique among the run's monitors).
     pub fn open(run: &str, me: &str) -> Result<Self, TransportError> {
-        let node_name = format!("dfac/{run}/monitor-{me}");
-        let node = NodeBuilder::new()
-            .config(config())
-            .name(
-                &NodeName::new(&node_name).map_err(|e| TransportError::Name {
-                    name: node_name.clone(),
-                    reason: format!("{e:?}"),
-                })?,
-            )
-            .create::<Srv>()
-            .map_err(|e| setup("node", &node_name)(format!("{e:?}")))?;
+        let node = create_node(&format!("dfac/{run}/monitor-{me}"))?;
         let name = format!("dfac/{run}/telemetry");
         let service = telemetry_service(&node, &name)?;
         let subscriber = service
@@ -375,17 +377,7 @@ where
             Role::Plant => ("plant", "controller", "sensors", "commands"),
             Role::Controller => ("controller", "plant", "commands", "sensors"),
         };
-        let node_name = format!("dfac/{run}/{me}");
-        let node = NodeBuilder::new()
-            .config(config())
-            .name(
-                &NodeName::new(&node_name).map_err(|e| TransportError::Name {
-                    name: node_name.clone(),
-                    reason: format!("{e:?}"),
-                })?,
-            )
-            .create::<Srv>()
-            .map_err(|e| setup("node", &node_name)(format!("{e:?}")))?;
+        let node = create_node(&format!("dfac/{run}/{me}"))?;
         // Leftovers of crashed runs (any run: iceoryx2 cleans every dead node it can see).
         let _ = node.try_cleanup_dead_nodes();
         let out_name = format!("dfac/{run}/{out_dir}");
