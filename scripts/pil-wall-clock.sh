@@ -46,6 +46,15 @@ t = json.load(open(f"{out}/timing.json"))
 for who, tr in [("plant", t), ("controller", c["timing"])]:
     r = tr["release_latency"]
     print(f"{who} release latency: p50 {r['p50_ns']/1e3:.1f} us, p99 {r['p99_ns']/1e3:.1f} us, max {r['max_ns']/1e3:.1f} us; rt {tr['rt']['fifo']['status']}")
+import csv
+ctl = {int(r["release"]): int(r["controller_release_latency_ns"])
+       for r in csv.DictReader(open(f"{out}/controller.csv"))}
+for r in csv.DictReader(open(f"{out}/link.csv")):
+    if r["command_state"] != "fresh":
+        k = int(r["frame"])
+        print(f"plant release {k}: command {k - 1} {r['command_state']} (applied {r['command_applied']}); "
+              f"plant release latency {int(r['plant_release_latency_ns'])/1e6:.3f} ms, "
+              f"controller release {k - 1} latency {ctl.get(k - 1, 0)/1e6:.3f} ms")
 print(f"steal time during the run: {(s1 - s0) / hz:.2f} s (all CPUs)")
 print(f"results in {out}")
 PY

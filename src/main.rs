@@ -438,6 +438,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 )
                 .context("writing controller.json")
                 .map_err(io)?;
+                r.write_csv(&dir.join("controller.csv")).map_err(io)?;
             }
             Ok(())
         }

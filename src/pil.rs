@@ -350,8 +350,11 @@ pub fn plant(
     let rt_report = rt::apply(&wc.rt);
     let mut exec = Executive::new(table, Monotonic::at_epoch(wc.epoch_ns), config);
     wc.ready_before(wc.epoch_ns, "plant")?;
+    // Release latency per frame k, for link.csv (allocated now, n + 1 releases).
+    let mut latency: Vec<u64> = Vec::with_capacity(n as usize + 1);
     while exec.next_frame() <= n {
-        exec.run_frame(&mut error);
+        let o = exec.run_frame(&mut error);
+        latency.push(o.latency_ns());
         if error.is_some() {
             break;
         }
@@ -385,7 +388,7 @@ pub fn plant(
         }
         w.finish().context("flushing telemetry.csv")?;
     }
-    write_link_csv(&opts.out_dir.join("link.csv"), &stamps)?;
+    write_link_csv(&opts.out_dir.join("link.csv"), &stamps, &latency)?;
     let (command_hash, telemetry_hash) = hashes.finish();
     Ok(RunOutcome {
         frames: n,
@@ -407,23 +410,25 @@ pub fn plant(
     })
 }
 
-fn write_link_csv(path: &Path, stamps: &[FrameStamps]) -> anyhow::Result<()> {
+fn write_link_csv(path: &Path, stamps: &[FrameStamps], latency: &[u64]) -> anyhow::Result<()> {
     use std::io::Write;
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
     writeln!(
         w,
-        "frame,command_state,command_applied,sample_to_command_ns,end_to_end_ns"
+        "frame,command_state,command_applied,sample_to_command_ns,end_to_end_ns,plant_release_latency_ns"
     )?;
+    // Row k: the plant's release k (stamps[k - 1]; latency[k]).
     for (i, s) in stamps.iter().enumerate() {
         let state = ["fresh", "stale", "missing", "repeat", "ahead"][usize::from(s.state.min(4))];
         writeln!(
             w,
-            "{},{state},{},{},{}",
+            "{},{state},{},{},{},{}",
             i + 1,
             s.applied,
             s.sample_to_command_ns,
-            s.end_to_end_ns
+            s.end_to_end_ns,
+            latency.get(i + 1).copied().unwrap_or(0)
         )?;
     }
     w.flush()
@@ -464,6 +469,28 @@ pub struct ControllerOutcome {
     pub counters: DfacCounters,
     /// Wall-clock link statistics (None in lockstep).
     pub link: Option<ControllerLink>,
+    /// Wall clock: (release, its latency in ns) per executive frame, for `controller.csv`.
+    #[serde(skip)]
+    pub release_latency: Vec<(u64, u64)>,
+}
+
+impl ControllerOutcome {
+    /// Write the per-release latencies as CSV (nothing in lockstep).
+    pub fn write_csv(&self, path: &Path) -> anyhow::Result<()> {
+        use std::io::Write;
+        if self.release_latency.is_empty() {
+            return Ok(());
+        }
+        let f =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        writeln!(w, "release,controller_release_latency_ns")?;
+        for (k, l) in &self.release_latency {
+            writeln!(w, "{k},{l}")?;
+        }
+        w.flush()
+            .with_context(|| format!("writing {}", path.display()))
+    }
 }
 
 /// The controller process of a wall-clock PIL run: the DFAC on its own executive, released
@@ -625,8 +652,10 @@ pub fn controller(
     let first = wc.epoch_ns + wc.offset_ns;
     let mut exec = Executive::new(table, Monotonic::at_epoch(first), config);
     wc.ready_before(first, "controller")?;
+    let mut release_latency: Vec<(u64, u64)> = Vec::with_capacity(n as usize);
     while exec.next_frame() < n {
-        exec.run_frame(&mut error);
+        let o = exec.run_frame(&mut error);
+        release_latency.push((o.frame, o.latency_ns()));
         if error.is_some() {
             break;
         }
@@ -654,6 +683,7 @@ pub fn controller(
         timing,
         counters: DfacCounters::from(dfac.counters()),
         link: Some(link),
+        release_latency,
     })
 }
 

@@ -384,5 +384,6 @@ pub fn pil_controller(
         timing,
         counters: DfacCounters::from(dfac.counters()),
         link: None,
+        release_latency: Vec::new(),
     })
 }
