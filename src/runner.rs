@@ -354,10 +354,18 @@ pub fn pil_controller(
     let mut exec = lockstep_executive("dfac", &mut task)?;
     let mut hashes = Hashes::default();
     let n = scn.frames();
+    let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
     for i in 0..n {
-        let s = side
-            .receive(&wait, GIVE_UP)
-            .with_context(|| format!("waiting for sensor frame {i}"))?;
+        let s = match side.receive(&wait, GIVE_UP) {
+            Ok(s) => s,
+            Err(e @ dfac_ipc::transport::TransportError::PeerGone { .. }) => {
+                lost = Some((i, e));
+                break;
+            }
+            Err(e) => {
+                return Err(anyhow::Error::new(e).context(format!("waiting for sensor frame {i}")))
+            }
+        };
         anyhow::ensure!(
             s.frame == i,
             "sensor frame {} received where {i} was due (gap or repeat)",
@@ -372,11 +380,33 @@ pub fn pil_controller(
             r.record(&bus.sensors, &bus.command)?;
         }
     }
+    let timing = exec.report(50);
+    drop(exec);
+    if let Some((i, e)) = lost {
+        // The plant is gone: safe mode (ITA at its last good thrust, MTAs zero), sent in case
+        // anything still listens, recorded, and the run ends with the reason.
+        let safe = dfac.safe_command(i, i as f64 * dfac_ipc::FRAME_PERIOD_S);
+        let _ = side.send(&safe);
+        if let Some(mut r) = recorder {
+            r.write(&crate::replay::Record {
+                kind: crate::replay::Kind::Safe,
+                sensors: SensorFrame {
+                    frame: i,
+                    time: safe.time,
+                    ..SensorFrame::default()
+                },
+                command: safe,
+            })?;
+            r.finish()?;
+        }
+        return Err(anyhow::Error::new(e).context(format!(
+            "safe mode from frame {i} (ITA held at {:.3} mN, MTAs zero)",
+            safe.ita_thrust * 1e3
+        )));
+    }
     if let Some(r) = recorder {
         r.finish()?;
     }
-    let timing = exec.report(50);
-    drop(exec);
     let (command_hash, _) = hashes.finish();
     Ok(crate::pil::ControllerOutcome {
         frames: n,

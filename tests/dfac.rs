@@ -787,7 +787,7 @@ mod pil {
             detected < Duration::from_millis(300),
             "detected after {detected:?}"
         );
-        if wall_clock && victim == "plant" {
+        if victim == "plant" {
             assert!(err.contains("safe mode from frame"), "{err}");
         }
         // The survivor cleaned the dead node's leftovers (iceoryx2 dead-node cleanup): the
@@ -801,9 +801,34 @@ mod pil {
         dir
     }
 
+    /// The controller's log ends with the safe-mode command (ITA at the last DFAC thrust, MTAs
+    /// zero) and replays exactly.
+    fn ends_in_safe_mode(log: &std::path::Path) {
+        let log_read = dfac::replay::read(log).unwrap();
+        assert!(log_read.defect.is_none(), "{:?}", log_read.defect);
+        let (last, before) = match log_read.records.as_slice() {
+            [.., b, l] => (l, b),
+            r => panic!("only {} records", r.len()),
+        };
+        assert_eq!(last.kind, dfac::replay::Kind::Safe);
+        assert_eq!(last.command.mode, dfac_ipc::mode::SAFE);
+        assert_eq!(last.command.mta_thrust, [0.0; dfac_ipc::N_MTA]);
+        assert_eq!(last.command.ita_thrust, before.command.ita_thrust);
+        assert!(before.command.ita_thrust > 0.0);
+        // Killed after ~0.7 s: it was flying, not starting.
+        assert!(
+            log_read.records.len() >= 5,
+            "{} records",
+            log_read.records.len()
+        );
+        let r = dfac::replay::replay(log).unwrap();
+        assert!(r.first_difference.is_none(), "{r:?}");
+    }
+
     #[test]
     fn controller_detects_a_killed_plant_and_exits_non_zero() {
         let dir = kill_and_watch("plant", false);
+        ends_in_safe_mode(&dir.join("sensors.log"));
         std::fs::remove_dir_all(dir).ok();
     }
 
@@ -816,22 +841,7 @@ mod pil {
     #[test]
     fn wall_clock_controller_enters_safe_mode_on_a_killed_plant() {
         let dir = kill_and_watch("plant", true);
-        // The log ends with the safe-mode command: ITA at the last DFAC thrust, MTAs zero.
-        let log = dfac::replay::read(&dir.join("sensors.log")).unwrap();
-        assert!(log.defect.is_none(), "{:?}", log.defect);
-        let (last, before) = match log.records.as_slice() {
-            [.., b, l] => (l, b),
-            r => panic!("only {} records", r.len()),
-        };
-        assert_eq!(last.kind, dfac::replay::Kind::Safe);
-        assert_eq!(last.command.mode, dfac_ipc::mode::SAFE);
-        assert_eq!(last.command.mta_thrust, [0.0; dfac_ipc::N_MTA]);
-        assert_eq!(last.command.ita_thrust, before.command.ita_thrust);
-        assert!(before.command.ita_thrust > 0.0);
-        // Killed after ~7 frames of 100 ms: it was flying, not starting.
-        assert!(log.records.len() >= 5, "{} records", log.records.len());
-        let r = dfac::replay::replay(&dir.join("sensors.log")).unwrap();
-        assert!(r.first_difference.is_none(), "{r:?}");
+        ends_in_safe_mode(&dir.join("sensors.log"));
         std::fs::remove_dir_all(dir).ok();
     }
 
