@@ -95,7 +95,7 @@ fn plant_step_allocates_nothing_after_start_up() {
 /// Ours allocate nothing after start-up. iceoryx2 0.10.0 itself allocates exactly one small
 /// block per published sample: `Publisher::loan_uninit` wraps each sample's state in a
 /// reference-counted heap object (`ChunkMutSharedState`; upstream eclipse-iceoryx/iceoryx2
-/// issue #101, custom allocators for it came after 0.10.0). That is counted exactly here, so
+/// issue #101 tracks serving it from a custom allocator). That is counted exactly here, so
 /// an allocation of ours on the path, or the upstream one going away, fails this test.
 #[test]
 fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
