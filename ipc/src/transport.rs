@@ -217,6 +217,25 @@ fn setup<'a>(what: &'static str, name: &'a str) -> impl FnOnce(String) -> Transp
     }
 }
 
+/// One frame from `sub` (of service `service`, for errors), with its stamp, without blocking.
+fn take<T: Debug + ZeroCopySend + Copy + 'static>(
+    sub: &Subscriber<Srv, T, Stamp>,
+    service: &str,
+) -> Result<Option<Received<T>>, TransportError> {
+    match sub.receive() {
+        Ok(Some(s)) => Ok(Some(Received {
+            frame: *s.payload(),
+            stamp: *s.user_header(),
+            taken_ns: mono_ns(),
+        })),
+        Ok(None) => Ok(None),
+        Err(e) => Err(TransportError::Receive {
+            service: service.to_string(),
+            reason: format!("{e:?}"),
+        }),
+    }
+}
+
 fn create_node(name: &str) -> Result<Node<Srv>, TransportError> {
     let node_name = NodeName::new(name).map_err(|e| TransportError::Name {
         name: name.to_string(),
@@ -295,6 +314,7 @@ pub struct Monitor {
     node: Node<Srv>,
     service: PortFactory<Srv, TruthFrame, Stamp>,
     subscriber: Subscriber<Srv, TruthFrame, Stamp>,
+    name: String,
     plant: String,
 }
 
@@ -313,6 +333,7 @@ impl Monitor {
             node,
             service,
             subscriber,
+            name,
             plant: format!("dfac/{run}/plant"),
         })
     }
@@ -333,18 +354,7 @@ impl Monitor {
 
     /// The next telemetry frame waiting, if any (never blocks).
     pub fn try_next(&self) -> Result<Option<Received<TruthFrame>>, TransportError> {
-        match self.subscriber.receive() {
-            Ok(Some(s)) => Ok(Some(Received {
-                frame: *s.payload(),
-                stamp: *s.user_header(),
-                taken_ns: mono_ns(),
-            })),
-            Ok(None) => Ok(None),
-            Err(e) => Err(TransportError::Receive {
-                service: format!("dfac/{}/telemetry", self.plant.trim_end_matches("/plant")),
-                reason: format!("{e:?}"),
-            }),
-        }
+        take(&self.subscriber, &self.name)
     }
 }
 
@@ -536,18 +546,7 @@ where
     }
 
     fn try_receive(&self) -> Result<Option<Received<In>>, TransportError> {
-        match self.subscriber.receive() {
-            Ok(Some(s)) => Ok(Some(Received {
-                frame: *s.payload(),
-                stamp: *s.user_header(),
-                taken_ns: mono_ns(),
-            })),
-            Ok(None) => Ok(None),
-            Err(e) => Err(TransportError::Receive {
-                service: self.in_name.clone(),
-                reason: format!("{e:?}"),
-            }),
-        }
+        take(&self.subscriber, &self.in_name)
     }
 
     /// The next frame from the peer: spin, then block on its event; when a deadline passes
