@@ -104,6 +104,18 @@ fn frame_range(s: &str) -> Result<[u64; 2], String> {
     Ok([a, b])
 }
 
+/// How one PIL process finds its peer.
+#[derive(clap::Args, Clone)]
+struct LinkArgs {
+    /// Run identifier shared by plant and controller (iceoryx2 service prefix).
+    #[arg(long)]
+    run_id: String,
+    /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
+    /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
+    #[arg(long, default_value_t = 50)]
+    spin_us: u64,
+}
+
 /// Frame timing of a wall-clock PIL run.
 #[derive(clap::Args, Clone, Copy)]
 struct WallTiming {
@@ -189,13 +201,8 @@ enum Command {
         wall: WallArgs,
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Run identifier shared with the controller (iceoryx2 service prefix).
-        #[arg(long)]
-        run_id: String,
-        /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
-        /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
-        #[arg(long, default_value_t = 50)]
-        spin_us: u64,
+        #[command(flatten)]
+        link: LinkArgs,
         /// Results folder.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -212,13 +219,8 @@ enum Command {
         wall: WallArgs,
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Run identifier shared with the plant.
-        #[arg(long)]
-        run_id: String,
-        /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
-        /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
-        #[arg(long, default_value_t = 50)]
-        spin_us: u64,
+        #[command(flatten)]
+        link: LinkArgs,
         /// Folder for controller.json.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -363,8 +365,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Plant {
             wall,
             scenario,
-            run_id,
-            spin_us,
+            link: LinkArgs { run_id, spin_us },
             out,
             telemetry_every,
             quiet,
@@ -405,8 +406,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Controller {
             wall,
             scenario,
-            run_id,
-            spin_us,
+            link: LinkArgs { run_id, spin_us },
             out,
             record,
         } => {
@@ -697,12 +697,11 @@ fn pil(
     if let Some([f, ms]) = wall.as_ref().and_then(|w| w.faults.late_plant) {
         plant_wall.extend(["--late-plant".into(), format!("{f}:{ms}")]);
     }
-    let mut plant_args = std::mem::take(&mut plant_wall);
-    plant_args.extend(["--out".into(), out_dir.display().to_string()]);
+    plant_wall.extend(["--out".into(), out_dir.display().to_string()]);
     if quiet {
-        plant_args.push("--quiet".into());
+        plant_wall.push("--quiet".into());
     }
-    let mut plant = spawn("plant", &plant_args)?;
+    let mut plant = spawn("plant", &plant_wall)?;
     let p = plant
         .wait()
         .context("waiting for the plant")

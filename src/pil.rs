@@ -182,11 +182,36 @@ pub struct PlantLink {
     pub sample_to_publish: Distribution,
 }
 
+/// How the plant found the command due at a release (one [`LinkCounters`] field each).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum CommandState {
+    /// The due command, applied.
+    Fresh,
+    /// Only older ones, the newest applied late.
+    Stale,
+    /// Nothing usable (nothing new, or only repeats): the last command held.
+    #[default]
+    Missing,
+    /// Only a newer one, kept for its own interval; the last command held.
+    Ahead,
+}
+
+impl CommandState {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Fresh => "fresh",
+            Self::Stale => "stale",
+            Self::Missing => "missing",
+            Self::Ahead => "ahead",
+        }
+    }
+}
+
 /// Per-frame stamps of the plant, written to `link.csv` after the run.
 #[derive(Clone, Copy, Debug, Default)]
 struct FrameStamps {
-    /// How command k-1 was found: 0 fresh, 1 stale, 2 missing, 3 repeat, 4 ahead.
-    state: u8,
+    /// How command k-1 was found.
+    state: CommandState,
     /// Command frame applied.
     applied: u64,
     sample_to_command_ns: u64,
@@ -219,10 +244,9 @@ pub fn plant(
     let mut s2c = NsHistogram::new(HIST_MAX_NS);
     let mut s2p = NsHistogram::new(HIST_MAX_NS);
     let mut counters = LinkCounters::default();
-    let mut sensors = s0;
     let mut held = CommandFrame::default();
     let mut pending: Option<Received<CommandFrame>> = None;
-    let (mut last_seen, mut last_applied): (Option<u64>, Option<u64>) = (None, None);
+    let mut last_seen: Option<u64> = None;
     let mut error: Option<anyhow::Error> = None;
 
     let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
@@ -235,10 +259,7 @@ pub fn plant(
         let woke = mono_ns();
         if k > 0 {
             let due = k - 1;
-            let mut st = FrameStamps {
-                state: 2,
-                ..Default::default()
-            };
+            let mut st = FrameStamps::default();
             let d = match side.drain() {
                 Ok(d) => d,
                 Err(e) => {
@@ -247,8 +268,9 @@ pub fn plant(
                 }
             };
             counters.superseded += u64::from(d.superseded);
-            // Candidates in arrival order: one kept from the last release (it was ahead),
-            // then what arrived since. Frames already applied are repeats.
+            // Candidates in arrival order: one kept from the last release (it was ahead, so
+            // not older than due), then what arrived since. Frames already seen are repeats;
+            // every candidate is newer than anything applied.
             let mut cands: [Option<Received<CommandFrame>>; 3] = [pending.take(), None, None];
             for (slot, r) in [d.previous, d.newest].into_iter().enumerate() {
                 let Some(r) = r else { continue };
@@ -261,8 +283,6 @@ pub fn plant(
                 last_seen = Some(f);
                 cands[slot + 1] = Some(r);
             }
-            let usable =
-                |c: &Received<CommandFrame>| last_applied.is_none_or(|l: u64| c.frame.frame > l);
             let on_time = cands
                 .iter()
                 .flatten()
@@ -272,7 +292,7 @@ pub fn plant(
                 .iter()
                 .flatten()
                 .rev()
-                .find(|c| c.frame.frame < due && usable(c))
+                .find(|c| c.frame.frame < due)
                 .copied();
             pending = cands
                 .iter()
@@ -281,18 +301,19 @@ pub fn plant(
                 .min_by_key(|c| c.frame.frame)
                 .copied();
             let apply = if on_time.is_some() {
-                st.state = 0;
+                st.state = CommandState::Fresh;
                 on_time
             } else if late.is_some() {
-                st.state = 1;
+                st.state = CommandState::Stale;
                 late
             } else {
-                st.state = if pending.is_some() { 4 } else { 2 };
+                if pending.is_some() {
+                    st.state = CommandState::Ahead;
+                }
                 None
             };
             if let Some(r) = apply {
                 held = r.frame;
-                last_applied = Some(r.frame.frame);
                 // A command answered on a prediction has no sample instant (origin 0).
                 let o = r.stamp.origin_ns;
                 if o != 0 {
@@ -303,12 +324,14 @@ pub fn plant(
                 }
             }
             match st.state {
-                0 => counters.fresh += 1,
-                1 => counters.stale += 1,
-                4 => counters.ahead += 1,
-                _ => counters.missing += 1,
+                CommandState::Fresh => counters.fresh += 1,
+                CommandState::Stale => counters.stale += 1,
+                CommandState::Ahead => counters.ahead += 1,
+                CommandState::Missing => counters.missing += 1,
             }
-            if st.state == 2 && !matches!(watch.state(), PeerState::Alive | PeerState::Unknown) {
+            if st.state == CommandState::Missing
+                && !matches!(watch.state(), PeerState::Alive | PeerState::Unknown)
+            {
                 *error = Some(
                     anyhow::Error::new(side.gone(watch.state()))
                         .context(format!("command {due} due at frame {k}")),
@@ -319,22 +342,22 @@ pub fn plant(
             let (s, t) = plant.step(&held);
             frames.push((s, held, t));
             stamps.push(st);
-            sensors = s;
+        }
+        if k == n {
+            return;
+        }
+        // Frame k: its truth to the monitors (a dropped sensor frame is a link fault; the
+        // truth is still published), its sensors to the controller.
+        let (sensors, truth) = frames.last().map_or((&s0, &t0), |f| (&f.0, &f.2));
+        if let Err(e) = side.publish_telemetry(truth, woke) {
+            *error = Some(anyhow::Error::new(e).context(format!("telemetry frame {k}")));
+            return;
         }
         let dropped = wc
             .drop_sensor_frames
             .is_some_and(|[a, b]| (a..=b).contains(&k));
-        if k < n {
-            // Telemetry of frame k for monitors (a dropped sensor frame is a link fault; the
-            // truth is still published).
-            let truth = frames.last().map_or(&t0, |f| &f.2);
-            if let Err(e) = side.publish_telemetry(truth, woke) {
-                *error = Some(anyhow::Error::new(e).context(format!("telemetry frame {k}")));
-                return;
-            }
-        }
-        if k < n && !dropped {
-            if let Err(e) = side.send_from(&sensors, woke) {
+        if !dropped {
+            if let Err(e) = side.send_from(sensors, woke) {
                 *error = Some(anyhow::Error::new(e).context(format!("sensor frame {k}")));
                 return;
             }
@@ -420,11 +443,11 @@ fn write_link_csv(path: &Path, stamps: &[FrameStamps], latency: &[u64]) -> anyho
     )?;
     // Row k: the plant's release k (stamps[k - 1]; latency[k]).
     for (i, s) in stamps.iter().enumerate() {
-        let state = ["fresh", "stale", "missing", "repeat", "ahead"][usize::from(s.state.min(4))];
         writeln!(
             w,
-            "{},{state},{},{},{},{}",
+            "{},{},{},{},{},{}",
             i + 1,
+            s.state.name(),
             s.applied,
             s.sample_to_command_ns,
             s.end_to_end_ns,
