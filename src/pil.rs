@@ -704,7 +704,7 @@ pub fn controller(
         frames: commands.len() as u64,
         command_hash,
         timing,
-        counters: DfacCounters::from(dfac.counters()),
+        counters: *dfac.counters(),
         link: Some(link),
         release_latency,
     })

@@ -10,8 +10,6 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use serde::Serialize;
-
 use dfac_executive::{Config, CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
 use dfac_ipc::transport::{ControllerSide, Link, PlantSide, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame};
@@ -88,36 +86,9 @@ struct Bus {
     error: Option<anyhow::Error>,
 }
 
-/// The DFAC's hygiene and saturation counters, for `summary.json`.
-#[derive(Clone, Copy, Debug, Serialize, serde::Deserialize, PartialEq, Eq)]
-#[allow(missing_docs)]
-pub struct DfacCounters {
-    pub grad_linear_rejected: u32,
-    pub grad_angular_rejected: u32,
-    pub gps_rejected: u32,
-    pub stu_rejected: u32,
-    pub stu_missing: u32,
-    pub ita_saturated: u32,
-    pub ita_slew_limited: u32,
-    pub mta_force_dropped: u32,
-    pub mta_torque_scaled: u32,
-}
-
-impl From<&dfac_tasks::dfac::Counters> for DfacCounters {
-    fn from(c: &dfac_tasks::dfac::Counters) -> Self {
-        Self {
-            grad_linear_rejected: c.grad_linear_rejected,
-            grad_angular_rejected: c.grad_angular_rejected,
-            gps_rejected: c.gps_rejected,
-            stu_rejected: c.stu_rejected,
-            stu_missing: c.stu_missing,
-            ita_saturated: c.ita_saturated,
-            ita_slew_limited: c.ita_slew_limited,
-            mta_force_dropped: c.mta_force_dropped,
-            mta_torque_scaled: c.mta_torque_scaled,
-        }
-    }
-}
+/// The DFAC's hygiene and saturation counters, for `summary.json` (serialisable through the
+/// `serde` feature of `dfac-tasks`).
+pub use dfac_tasks::dfac::Counters as DfacCounters;
 
 /// The control law a run closes around the plant.
 pub enum Law {
@@ -271,7 +242,7 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
     let timing = exec.report(50);
     drop(exec);
     let counters = match &law {
-        Law::Dfac(d) => Some(DfacCounters::from(d.counters())),
+        Law::Dfac(d) => Some(*d.counters()),
         Law::Open(_) | Law::Remote(..) => None,
     };
     Ok(RunOutcome {
@@ -412,7 +383,7 @@ pub fn pil_controller(
         frames: n,
         command_hash,
         timing,
-        counters: DfacCounters::from(dfac.counters()),
+        counters: *dfac.counters(),
         link: None,
         release_latency: Vec::new(),
     })

@@ -99,6 +99,7 @@ pub enum DfacError {
 
 /// Counters of the input hygiene and saturations (never reset during a run).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Counters {
     /// Frames whose gradiometer linear measurement was rejected.
     pub grad_linear_rejected: u32,
