@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 
 use std::time::Duration;
 
@@ -28,13 +28,6 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum Solar {
-    Low,
-    Mean,
-    Worst,
-}
-
 #[derive(clap::Args)]
 struct ScenarioArgs {
     /// Scenario file (TOML) merged over the embedded default.
@@ -46,9 +39,11 @@ struct ScenarioArgs {
     /// Seed of every random stream (overrides run.seed).
     #[arg(long)]
     seed: Option<u64>,
-    /// Solar activity preset (overrides plant.atmosphere.solar).
-    #[arg(long, value_enum)]
-    solar: Option<Solar>,
+    /// Solar activity preset: low, mean, high (the default scenario's) or extreme (outside
+    /// the ITA envelope at 250 km); overrides plant.atmosphere.solar and any explicit
+    /// F10.7 / Ap of the scenario.
+    #[arg(long, value_name = "PRESET", value_parser = solar_preset)]
+    solar: Option<SolarPreset>,
 }
 
 /// Wall-clock set-up of one PIL process (given by `dfac pil --wall-clock`).
@@ -80,6 +75,10 @@ struct Faults {
     /// Wall clock: the plant wakes MS late at frame FRAME (as if preempted).
     #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
     late_plant: Option<[u64; 2]>,
+}
+
+fn solar_preset(s: &str) -> Result<SolarPreset, String> {
+    s.parse()
 }
 
 fn frame_ms(s: &str) -> Result<[u64; 2], String> {
@@ -304,11 +303,7 @@ fn load(args: &ScenarioArgs) -> Result<Scenario, Failure> {
     let overrides = Overrides {
         duration_s: args.duration,
         seed: args.seed,
-        solar: args.solar.map(|s| match s {
-            Solar::Low => SolarPreset::Low,
-            Solar::Mean => SolarPreset::Mean,
-            Solar::Worst => SolarPreset::Worst,
-        }),
+        solar: args.solar,
     };
     let text = match &args.scenario {
         Some(p) => Some((
@@ -591,15 +586,25 @@ fn simulate(
         );
     }
     let closed = mode != "open_loop";
+    print!("{}", summary.envelope.terminal(summary.solar));
     if closed {
         print!("{}", dfac::report::terminal_table(&summary));
     }
     println!("  results in {}", out_dir.display());
     if closed && !summary.table1_pass {
+        let cause = if summary.envelope.model.inside {
+            String::new()
+        } else {
+            format!(
+                "; cause: the environment is outside the actuator envelope (ITA demand above {:.0} mN in {:.1} % of the frames)",
+                summary.envelope.model.ita_range_n[1] * 1e3,
+                100.0 * summary.envelope.above_share()
+            )
+        };
         return Err(Failure(
             1,
             anyhow::anyhow!(
-                "TABLE 1 not met: {} failing cells (see report.md)",
+                "TABLE 1 not met: {} failing cells{cause} (see report.md)",
                 summary.table1_failures
             ),
         ));
@@ -636,12 +641,7 @@ fn pil(
         common.extend(["--seed".into(), s.to_string()]);
     }
     if let Some(s) = scenario.solar {
-        common.extend([
-            "--solar".into(),
-            s.to_possible_value()
-                .map(|v| v.get_name().to_string())
-                .unwrap_or_default(),
-        ]);
+        common.extend(["--solar".into(), s.name().to_string()]);
     }
     // Wall clock: one epoch on CLOCK_MONOTONIC for both (the clock is host-wide).
     let epoch = dfac_ipc::transport::mono_ns()

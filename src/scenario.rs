@@ -43,6 +43,36 @@ pub struct DfacScenario {
     pub ml3_eigenvalues: [f64; 4],
     /// Attitude control law (2).
     pub attitude_eigenvalues: [f64; 2],
+    /// What the flight software believes about the spacecraft.
+    pub nominal: NominalScenario,
+}
+
+/// The spacecraft as the flight software knows it (`[dfac.nominal]`): design values, which the
+/// plant's truth (`[plant]`) may differ from by knowledge errors. Interface limits (ITA range,
+/// slew and resolution, MTA maximum, GPS period) are specifications and come from `[plant]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NominalScenario {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Principal inertias (the embedded model is diagonal), kg m^2.
+    pub inertia_kgm2: [f64; 3],
+    /// Thrust per unit ITA command (K_t of eq. 8).
+    pub ita_scale_factor: f64,
+    /// Believed angle of the ITA thrust from body +x, deg.
+    pub ita_misalignment_deg: f64,
+    /// Believed direction of that tilt about body x, deg (0 = towards +y).
+    pub ita_misalignment_azimuth_deg: f64,
+    /// Believed point of application of the ITA thrust, body axes, m.
+    pub ita_position_m: [f64; 3],
+    /// MTA rings' distance from the COM along x, m.
+    pub mta_arm_m: f64,
+    /// MTA ring radius, m.
+    pub mta_radius_m: f64,
+    /// MTA cant, deg.
+    pub mta_cant_deg: f64,
+    /// Thrust per unit command of each MTA (K_m of eq. 8).
+    pub mta_scale_factors: [f64; dfac_ipc::N_MTA],
 }
 
 /// Run length and seed.
@@ -172,7 +202,12 @@ impl Scenario {
             s.run.seed = seed;
         }
         if let Some(solar) = overrides.solar {
-            s.plant.atmosphere.solar = solar;
+            // A preset on the command line means that preset's activity, whatever the file says.
+            let a = &mut s.plant.atmosphere;
+            a.solar = solar;
+            a.f107_daily = None;
+            a.f107_81day = None;
+            a.ap = None;
         }
         s.validate()?;
         Ok(s)
@@ -231,12 +266,64 @@ impl Scenario {
         Ok(())
     }
 
-    /// The flight software's configuration: the eigenvalue sets of `[dfac]` and the nominal
-    /// spacecraft of `[plant]` (mass, principal inertias, MTA design geometry, ITA limits,
-    /// GPS period). Misalignments, products of inertia, offsets and noise stay unknown to it.
+    /// The flight software's configuration: the eigenvalue sets of `[dfac]`, the spacecraft it
+    /// believes in (`[dfac.nominal]`) and the interface limits of `[plant]` (ITA range, slew,
+    /// resolution, MTA maximum, GPS period). The truth's misalignments, offsets, products of
+    /// inertia and noise stay unknown to it.
     pub fn dfac_config(&self) -> Result<dfac_tasks::DfacConfig, ScenarioError> {
         let p = &self.plant;
         let d = &self.dfac;
+        let nom = &d.nominal;
+        let range = |key: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(ScenarioError::Range {
+                    key: format!("dfac.nominal.{key}"),
+                    value: v.to_string(),
+                    expected: format!("must be in [{lo}, {hi}]"),
+                })
+            }
+        };
+        range("mass_kg", nom.mass_kg, 1.0, 1e5)?;
+        for (k, v) in nom.inertia_kgm2.iter().enumerate() {
+            range(&format!("inertia_kgm2[{k}]"), *v, 1e-3, 1e6)?;
+        }
+        range("ita_scale_factor", nom.ita_scale_factor, 0.5, 1.5)?;
+        range("ita_misalignment_deg", nom.ita_misalignment_deg, 0.0, 10.0)?;
+        range(
+            "ita_misalignment_azimuth_deg",
+            nom.ita_misalignment_azimuth_deg,
+            -360.0,
+            360.0,
+        )?;
+        for (k, v) in nom.ita_position_m.iter().enumerate() {
+            range(&format!("ita_position_m[{k}]"), *v, -10.0, 10.0)?;
+        }
+        range("mta_arm_m", nom.mta_arm_m, 0.01, 10.0)?;
+        range("mta_radius_m", nom.mta_radius_m, 0.01, 10.0)?;
+        range("mta_cant_deg", nom.mta_cant_deg, 1.0, 89.0)?;
+        for (k, v) in nom.mta_scale_factors.iter().enumerate() {
+            range(&format!("mta_scale_factors[{k}]"), *v, 0.5, 1.5)?;
+        }
+        // B of eq. 8 per unit command: the design geometry times each scale factor.
+        let mut b_mta = dfac_sim::actuators::MtaGeometry::design(
+            nom.mta_arm_m,
+            nom.mta_radius_m,
+            nom.mta_cant_deg,
+        )
+        .wrench_matrix();
+        for (k, sf) in nom.mta_scale_factors.iter().enumerate() {
+            b_mta.column_mut(k).scale_mut(*sf);
+        }
+        let (tilt, az) = (
+            nom.ita_misalignment_deg.to_radians(),
+            nom.ita_misalignment_azimuth_deg.to_radians(),
+        );
+        let dir = nalgebra::Vector3::new(tilt.cos(), tilt.sin() * az.cos(), tilt.sin() * az.sin());
+        let torque = nalgebra::Vector3::from(nom.ita_position_m).cross(&dir);
+        let b_ita =
+            [dir.x, dir.y, dir.z, torque.x, torque.y, torque.z].map(|x| x * nom.ita_scale_factor);
         let c = dfac_tasks::DfacConfig {
             eigenvalues: dfac_tasks::gains::EigenvalueSets {
                 ml1_linear: d.ml1_linear_eigenvalues,
@@ -248,13 +335,10 @@ impl Scenario {
             nominal: dfac_tasks::Nominal {
                 t: dfac_ipc::FRAME_PERIOD_S,
                 gps_period: p.gps.period_s,
-                mass: p.spacecraft.mass_kg,
-                inertia: [
-                    p.spacecraft.inertia_kgm2[0],
-                    p.spacecraft.inertia_kgm2[1],
-                    p.spacecraft.inertia_kgm2[2],
-                ],
-                b_mta: dfac_sim::actuators::MtaGeometry::new(&p.mta).wrench_matrix(),
+                mass: nom.mass_kg,
+                inertia: nom.inertia_kgm2,
+                b_ita,
+                b_mta,
                 mta_max: p.mta.max_thrust_mn * 1e-3,
                 ita_range: [
                     p.ita.thrust_range_mn[0] * 1e-3,
@@ -292,7 +376,7 @@ mod tests {
     #[test]
     fn default_loads_and_round_trips() {
         let s = Scenario::default_scenario();
-        assert_eq!(s.frames(), 216_000);
+        assert_eq!(s.frames(), 864_000);
         let again =
             Scenario::load(Some((&s.to_toml(), "resolved")), &Overrides::default()).unwrap();
         assert_eq!(s, again);
@@ -356,11 +440,39 @@ mod tests {
 
     #[test]
     fn unknown_solar_preset_is_named() {
-        let e = err("[plant.atmosphere]\nsolar = \"extreme\"\n");
+        let e = err("[plant.atmosphere]\nsolar = \"stormy\"\n");
         assert!(
-            e.contains("plant.atmosphere.solar") && e.contains("extreme") && e.contains("worst"),
+            e.contains("plant.atmosphere.solar") && e.contains("stormy") && e.contains("extreme"),
             "{e}"
         );
+        // The old name of the stress case is refused with the new one named.
+        let e = err("[plant.atmosphere]\nsolar = \"worst\"\n");
+        assert!(
+            e.contains("plant.atmosphere.solar") && e.contains("now called \"extreme\""),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn explicit_activity_overrides_the_preset_and_is_range_checked() {
+        let s = Scenario::load(
+            Some((
+                "[plant.atmosphere]\nsolar = \"mean\"\nf107_daily = 180.0\n",
+                "user.toml",
+            )),
+            &Overrides::default(),
+        )
+        .unwrap();
+        let a = s.plant.atmosphere.activity();
+        assert_eq!((a.f107_daily, a.f107_81day, a.ap), (180.0, 150.0, 15.0));
+        assert_eq!(s.plant.atmosphere.activity_name(), "custom");
+        let e = err("[plant.atmosphere]\nap = -3.0\n");
+        assert!(
+            e.contains("plant.atmosphere.ap") && e.contains("-3") && e.contains("[0, 400]"),
+            "{e}"
+        );
+        let e = err("[plant.atmosphere]\nf107_81day = nan\n");
+        assert!(e.contains("plant.atmosphere.f107_81day"), "{e}");
     }
 
     #[test]

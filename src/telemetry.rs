@@ -26,6 +26,8 @@ sensor_valid,stu_unit,mode,health";
 pub struct Columns {
     /// Along-track drag magnitude, N (positive against the motion).
     pub drag_along: Vec<f64>,
+    /// Geodetic altitude, m.
+    pub altitude: Vec<f64>,
     /// TABLE 1 variables per axis: a (LORF), omega_dot, Delta omega, q.
     pub a: [Vec<f64>; 3],
     /// Angular acceleration, body.
@@ -47,6 +49,7 @@ impl Columns {
         let v3 = || [v(), v(), v()];
         Self {
             drag_along: v(),
+            altitude: v(),
             a: v3(),
             omega_dot: v3(),
             delta_omega: v3(),
@@ -59,6 +62,7 @@ impl Columns {
     /// Append frame i's values.
     pub fn push(&mut self, s: &SensorFrame, t: &TruthFrame) {
         self.drag_along.push(-t.drag_lorf[0]);
+        self.altitude.push(t.altitude);
         for k in 0..3 {
             self.a[k].push(t.accel_lorf[k]);
             self.omega_dot[k].push(t.omega_dot[k]);

@@ -533,23 +533,46 @@ mod closed_loop {
     }
 
     #[test]
-    fn worst_case_fails_only_where_the_ita_saturates() {
-        // Worst solar activity at 250 km: the drag exceeds the ITA's 20 mN for part of each orbit.
-        // Every F1/F2 cell but the along-track one passes, and that one fails with the ITA at its
-        // limit for over 5 % of the frames: the verdict names the physical cause.
+    fn extreme_activity_fails_only_where_the_ita_saturates_and_says_why() {
+        // Extreme activity at 250 km: the drag exceeds the ITA's 20 mN for part of each orbit.
+        // The along-track F1 cell fails, every failing F1/F2 cell is along track (the axis the
+        // saturated ITA drives; at its limits its slews also reach F2), and the ITA demand is
+        // above its range for over 5 % of the frames: the report puts the environment outside
+        // the actuator envelope and names the altitude where it would be inside.
         use dfac::report::table1::{Band, Variable};
-        let (s, counters) = run(SolarPreset::Worst, "cl-worst");
+        let (s, counters) = run(SolarPreset::Extreme, "cl-extreme");
+        let along_track =
+            |c: &&dfac::report::table1::Cell| c.variable == Variable::A && c.axis == 0;
         for c in f1_f2(&s) {
-            let along_track_f1 = c.variable == Variable::A && c.axis == 0 && c.band == Band::F1;
-            assert_eq!(
-                c.pass, !along_track_f1,
+            assert!(
+                c.pass || along_track(&c),
                 "{:?} axis {} {:?}: {:e} vs {:e}",
-                c.variable, c.axis, c.band, c.measured, c.bound
+                c.variable,
+                c.axis,
+                c.band,
+                c.measured,
+                c.bound
             );
         }
+        assert!(f1_f2(&s)
+            .iter()
+            .any(|c| along_track(c) && c.band == Band::F1 && !c.pass));
         assert!(
-            counters.ita_saturated as f64 > 0.05 * s.frames as f64,
+            counters.ita_above_range as f64 > 0.05 * s.frames as f64,
             "{counters:?}"
+        );
+        let e = &s.envelope;
+        assert!(!e.model.inside && e.run_peak_drag_n > 20e-3, "{e:?}");
+        assert_eq!(
+            e.demand_above_ita_max_share,
+            Some(counters.ita_above_range as f64 / s.frames as f64)
+        );
+        let h = e.model.lowest_altitude_km.unwrap();
+        assert!((250.0..265.0).contains(&h), "{h} km");
+        let md = dfac::report::markdown(&s);
+        assert!(
+            md.contains("outside the actuator envelope") && md.contains(&format!("{h:.1} km")),
+            "{md}"
         );
     }
 }

@@ -41,25 +41,44 @@ pub struct MtaGeometry {
 impl MtaGeometry {
     /// The two-ring design from its scenario parameters.
     pub fn new(cfg: &MtaConfig) -> Self {
-        let cant = cfg.cant_deg.to_radians();
+        Self::design(cfg.arm_m, cfg.radius_m, cfg.cant_deg)
+    }
+
+    /// The two-ring design: rings at x = +-`arm` (m), radius `radius` (m), cant in degrees.
+    pub fn design(arm: f64, radius: f64, cant_deg: f64) -> Self {
+        let cant = cant_deg.to_radians();
         let mut thrusters = [Thruster {
             position: Vector3::zeros(),
             direction: Vector3::x(),
         }; N_MTA];
         for (k, t) in thrusters.iter_mut().enumerate() {
-            let (x, sense) = if k < 4 {
-                (cfg.arm_m, 1.0)
-            } else {
-                (-cfg.arm_m, -1.0)
-            };
+            let (x, sense) = if k < 4 { (arm, 1.0) } else { (-arm, -1.0) };
             let az = (k % 4) as f64 * std::f64::consts::FRAC_PI_2;
             let (s, c) = az.sin_cos();
             let e_r = Vector3::new(0.0, c, s);
             let e_t = Vector3::new(0.0, -s, c);
-            t.position = Vector3::new(x, 0.0, 0.0) + cfg.radius_m * e_r;
+            t.position = Vector3::new(x, 0.0, 0.0) + radius * e_r;
             t.direction = -cant.cos() * e_r + sense * cant.sin() * e_t;
         }
         Self { thrusters }
+    }
+
+    /// Each unit's thrust direction tilted by `deg` about an axis normal to it, the axis's
+    /// direction in that plane drawn from the stream `mta.<k>.misalignment`.
+    pub fn misaligned(mut self, deg: f64, streams: &Streams) -> Self {
+        for (k, t) in self.thrusters.iter_mut().enumerate() {
+            let mut g = streams.gauss(&format!("mta.{k}.misalignment"));
+            let d = t.direction;
+            let e1 = d
+                .cross(&Vector3::x())
+                .try_normalize(1e-9)
+                .unwrap_or(Vector3::y());
+            let e2 = d.cross(&e1);
+            let (a, b) = (g.sample(), g.sample());
+            let axis = nalgebra::Unit::new_normalize(a * e1 + b * e2);
+            t.direction = nalgebra::Rotation3::from_axis_angle(&axis, deg.to_radians()) * d;
+        }
+        self
     }
 
     /// B_m of eq. 24-25 in force/torque units: rows (F_y, F_z, C_x, C_y, C_z) per newton of
@@ -77,6 +96,44 @@ impl MtaGeometry {
     }
 }
 
+/// A first-order thrust response, applied exactly in the mean over each frame: for a target
+/// `u` held over the frame from the level `x`, the frame delivers the impulse of
+/// `u + (x - u) exp(-t / tau)`, i.e. the mean `u + (x - u) k`, `k = tau / T (1 - exp(-T / tau))`,
+/// and ends at `u + (x - u) exp(-T / tau)`. The shape inside the 0.1 s frame is below what any
+/// sensor resolves (the gradiometer integrates over the frame), so the frame mean is what
+/// the dynamics are driven with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lag {
+    decay: f64,
+    mean_share: f64,
+}
+
+impl Lag {
+    /// Time constant `tau`, s (0 = instantaneous).
+    pub fn new(tau: f64) -> Self {
+        if tau > 0.0 {
+            let decay = (-FRAME_PERIOD_S / tau).exp();
+            Self {
+                decay,
+                mean_share: tau / FRAME_PERIOD_S * (1.0 - decay),
+            }
+        } else {
+            Self {
+                decay: 0.0,
+                mean_share: 0.0,
+            }
+        }
+    }
+
+    /// Frame mean for target `u` from level `x`; `x` becomes the level at the frame end.
+    #[inline]
+    pub fn frame(&self, x: &mut f64, u: f64) -> f64 {
+        let mean = u + (*x - u) * self.mean_share;
+        *x = u + (*x - u) * self.decay;
+        mean
+    }
+}
+
 /// The ITA: range, resolution, slew limit, noise and a misaligned, offset thrust line.
 #[derive(Clone, Debug)]
 pub struct Ita {
@@ -89,6 +146,10 @@ pub struct Ita {
     noise: White,
     /// Last limited command (before noise), for the slew limit.
     last: Option<f64>,
+    scale: f64,
+    lag: Lag,
+    /// Thrust level at the end of the last frame (the lag's state).
+    level: Option<f64>,
 }
 
 impl Ita {
@@ -112,13 +173,23 @@ impl Ita {
                 streams.gauss("ita.noise"),
             ),
             last: None,
+            scale: cfg.scale_factor,
+            lag: Lag::new(cfg.time_constant_s),
+            level: None,
         }
     }
 
-    /// Thrust delivered over the next frame for command `u` (N): slew-limited from the last
-    /// command, clamped to the range, quantised to the resolution, plus noise. A non-finite
-    /// command holds the last one.
+    /// Mean thrust delivered over the next frame for command `u` (N): slew-limited from the
+    /// last command, clamped to the range, quantised to the resolution (the electronics),
+    /// times the scale factor, plus noise, through the first-order response (from the first
+    /// command's level at start). A non-finite command holds the last one.
     pub fn deliver(&mut self, u: f64) -> f64 {
+        let target = self.target(u);
+        let level = self.level.get_or_insert(target);
+        self.lag.frame(level, target)
+    }
+
+    fn target(&mut self, u: f64) -> f64 {
         let mut u = if u.is_finite() {
             u
         } else {
@@ -137,17 +208,20 @@ impl Ita {
                 * r;
         }
         self.last = Some(u);
-        (u + self.noise.sample()).max(0.0)
+        (self.scale * u + self.noise.sample()).max(0.0)
     }
 }
 
 /// The eight MTAs with their limits and noise.
 #[derive(Clone, Debug)]
 pub struct Mta {
-    /// Geometry.
+    /// Geometry (the design, each unit misaligned).
     pub geometry: MtaGeometry,
     max: f64,
     noise: [White; N_MTA],
+    scale: [f64; N_MTA],
+    lag: Lag,
+    level: [f64; N_MTA],
 }
 
 impl Mta {
@@ -161,14 +235,18 @@ impl Mta {
             )
         });
         Self {
-            geometry: MtaGeometry::new(cfg),
+            geometry: MtaGeometry::new(cfg).misaligned(cfg.misalignment_deg, streams),
             max: cfg.max_thrust_mn * 1e-3,
             noise,
+            scale: cfg.scale_factors,
+            lag: Lag::new(cfg.time_constant_s),
+            level: [0.0; N_MTA],
         }
     }
 
-    /// Thrusts delivered over the next frame for commands `u` (N): clamped to [0, max], plus
-    /// noise, never negative (unidirectional). Non-finite commands deliver zero.
+    /// Mean thrusts delivered over the next frame for commands `u` (N): clamped to [0, max],
+    /// times each unit's scale factor, plus noise, never negative (unidirectional), through
+    /// the first-order response (from zero at start). Non-finite commands deliver zero.
     pub fn deliver(&mut self, u: &[f64; N_MTA]) -> [f64; N_MTA] {
         core::array::from_fn(|k| {
             let c = if u[k].is_finite() {
@@ -177,11 +255,12 @@ impl Mta {
                 0.0
             };
             let n = self.noise[k].sample();
-            if c > 0.0 {
-                (c + n).max(0.0)
+            let target = if c > 0.0 {
+                (self.scale[k] * c + n).max(0.0)
             } else {
                 0.0
-            }
+            };
+            self.lag.frame(&mut self.level[k], target)
         })
     }
 }
@@ -197,6 +276,9 @@ mod tests {
             arm_m: 2.5,
             radius_m: 0.5,
             cant_deg: 20.0,
+            scale_factors: [1.0; N_MTA],
+            misalignment_deg: 0.0,
+            time_constant_s: 0.0,
         }
     }
 
@@ -222,6 +304,8 @@ mod tests {
             misalignment_deg: 0.2,
             misalignment_azimuth_deg: 0.0,
             position_m: [-2.6, 0.005, 0.0],
+            scale_factor: 1.0,
+            time_constant_s: 0.0,
         };
         let mut ita = Ita::new(&cfg, &Streams::new(1));
         // Below range: clamped to min, then to the nearest step inside the range (1 mN is not a
@@ -238,5 +322,73 @@ mod tests {
         assert!((ita.deliver(30e-3) - 1666.0 * 12e-6).abs() < 1e-15);
         assert!((ita.deliver(f64::NAN) - 1666.0 * 12e-6).abs() < 1e-15);
         assert!((ita.thruster.direction.norm() - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn scale_factors_scale_the_delivered_thrust() {
+        let mut ita_cfg = ItaConfig {
+            thrust_range_mn: [1.0, 20.0],
+            resolution_un: 0.0,
+            slew_mn_s: 2.5,
+            noise_un_rthz: 0.0,
+            misalignment_deg: 0.0,
+            misalignment_azimuth_deg: 0.0,
+            position_m: [-2.6, 0.0, 0.0],
+            scale_factor: 0.98,
+            time_constant_s: 0.0,
+        };
+        let mut ita = Ita::new(&ita_cfg, &Streams::new(1));
+        assert!((ita.deliver(5e-3) - 0.98 * 5e-3).abs() < 1e-18);
+        // The range limits the command, not the thrust: 20 mN commanded gives 19.6 mN.
+        ita_cfg.slew_mn_s = 1000.0;
+        let mut ita = Ita::new(&ita_cfg, &Streams::new(1));
+        ita.deliver(19.9e-3);
+        assert!((ita.deliver(30e-3) - 0.98 * 20e-3).abs() < 1e-15);
+        let mut cfg = mta_cfg();
+        cfg.noise_un_rthz = 0.0;
+        cfg.scale_factors = [1.02, 0.98, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5];
+        let mut mta = Mta::new(&cfg, &Streams::new(1));
+        let d = mta.deliver(&[1e-3; N_MTA]);
+        for (k, (d, sf)) in d.iter().zip(cfg.scale_factors).enumerate() {
+            assert!((d - sf * 1e-3).abs() < 1e-18, "{k}: {d}");
+        }
+    }
+
+    #[test]
+    fn lag_delivers_the_exact_frame_impulse_and_converges() {
+        // Integrate u + (x - u) exp(-t / tau) over the frame by a fine midpoint rule: the
+        // mean must match to the rule's error (~(dt / tau)^2 / 24 of the step, < 1e-9).
+        let tau = 0.03;
+        let lag = Lag::new(tau);
+        let (mut x, u) = (2.0, 5.0);
+        let n = 100_000;
+        let dt = FRAME_PERIOD_S / n as f64;
+        let fine: f64 = (0..n)
+            .map(|i| u + (x - u) * (-(i as f64 + 0.5) * dt / tau).exp())
+            .sum::<f64>()
+            / n as f64;
+        let mean = lag.frame(&mut x, u);
+        assert!((mean - fine).abs() < 1e-9, "{mean} vs {fine}");
+        assert!((x - (u + (2.0 - u) * (-FRAME_PERIOD_S / tau).exp())).abs() < 1e-15);
+        // Held, it settles on the target; tau = 0 is the ideal zero-order hold.
+        for _ in 0..20 {
+            lag.frame(&mut x, u);
+        }
+        assert!((x - u).abs() < 1e-12);
+        let mut y = 1.0;
+        assert_eq!(Lag::new(0.0).frame(&mut y, 3.0), 3.0);
+    }
+
+    #[test]
+    fn misalignment_tilts_every_unit_by_the_angle_and_keeps_rank() {
+        let design = MtaGeometry::new(&mta_cfg());
+        let tilted = MtaGeometry::new(&mta_cfg()).misaligned(0.5, &Streams::new(3));
+        for (a, b) in design.thrusters.iter().zip(&tilted.thrusters) {
+            let angle = a.direction.angle(&b.direction).to_degrees();
+            assert!((angle - 0.5).abs() < 1e-9, "{angle}");
+            assert!((b.direction.norm() - 1.0).abs() < 1e-12);
+        }
+        let sv = tilted.wrench_matrix().svd(false, false).singular_values;
+        assert!(sv.iter().all(|&s| s > 1e-3 * sv.max()), "{sv}");
     }
 }

@@ -5,33 +5,30 @@ use nalgebra::Vector3;
 use tobari::nrlmsise00::{Nrlmsise00, Nrlmsise00Input};
 use tobari::space_weather::ConstantWeather;
 
-use crate::config::SolarPreset;
+use crate::config::SolarActivity;
 
 /// NRLMSISE-00 at constant solar and geomagnetic activity.
 pub struct Atmosphere {
     model: Nrlmsise00<ConstantWeather>,
-    f107: f64,
-    ap: f64,
+    activity: SolarActivity,
 }
 
 impl std::fmt::Debug for Atmosphere {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "Atmosphere(NRLMSISE-00, F10.7 {}, Ap {})",
-            self.f107, self.ap
+            "Atmosphere(NRLMSISE-00, F10.7 {} / 81-day {}, Ap {})",
+            self.activity.f107_daily, self.activity.f107_81day, self.activity.ap
         )
     }
 }
 
 impl Atmosphere {
-    /// The model for a solar preset.
-    pub fn new(solar: SolarPreset) -> Self {
-        let (f107, ap) = solar.f107_ap();
+    /// The model at constant activity.
+    pub fn new(activity: SolarActivity) -> Self {
         Self {
-            model: Nrlmsise00::new(ConstantWeather::new(f107, ap)),
-            f107,
-            ap,
+            model: Nrlmsise00::new(ConstantWeather::new(activity.f107_daily, activity.ap)),
+            activity,
         }
     }
 
@@ -48,10 +45,10 @@ impl Atmosphere {
             latitude_deg: lat.to_degrees(),
             longitude_deg: lon_deg,
             local_solar_time_hours: lst,
-            f107_daily: self.f107,
-            f107_avg: self.f107,
-            ap_daily: self.ap,
-            ap_array: [self.ap; 7],
+            f107_daily: self.activity.f107_daily,
+            f107_avg: self.activity.f107_81day,
+            ap_daily: self.activity.ap,
+            ap_array: [self.activity.ap; 7],
         };
         self.model.calculate(&input).total_mass_density
     }

@@ -8,6 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::SimError;
+use dfac_ipc::N_MTA;
 
 /// Everything the fine model needs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -64,25 +65,39 @@ pub enum GravityModelName {
     EGM96,
 }
 
-/// Solar and geomagnetic activity presets (PARAMETERS.md).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Solar and geomagnetic activity presets (PARAMETERS.md). `worst`, the name of `extreme`
+/// before the presets were widened, is refused with a message naming `extreme`: it meant a
+/// stress case, and a silent alias would hide that the default moved to `high`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SolarPreset {
-    /// F10.7 = 70, Ap = 4.
+    /// F10.7 70 / 81-day 70 / Ap 4 (solar minimum).
     Low,
-    /// F10.7 = 150, Ap = 15.
+    /// F10.7 150 / 150 / Ap 15.
     Mean,
-    /// F10.7 = 250, Ap = 50 (the paper's Fig. 1).
-    Worst,
+    /// F10.7 200 / 200 / Ap 27: the design case, inside the ITA envelope at 250 km.
+    High,
+    /// F10.7 250 / 250 / Ap 50 (the paper's Fig. 1 "worse solar activity"): outside the ITA
+    /// envelope at 250 km, a stress case.
+    Extreme,
 }
 
 impl SolarPreset {
-    /// (F10.7 daily = 81-day mean, Ap) of the preset.
-    pub fn f107_ap(self) -> (f64, f64) {
-        match self {
+    /// Every preset, mildest first.
+    pub const ALL: [SolarPreset; 4] = [Self::Low, Self::Mean, Self::High, Self::Extreme];
+
+    /// The activity of the preset.
+    pub fn activity(self) -> SolarActivity {
+        let (f107, ap) = match self {
             Self::Low => (70.0, 4.0),
             Self::Mean => (150.0, 15.0),
-            Self::Worst => (250.0, 50.0),
+            Self::High => (200.0, 27.0),
+            Self::Extreme => (250.0, 50.0),
+        };
+        SolarActivity {
+            f107_daily: f107,
+            f107_81day: f107,
+            ap,
         }
     }
 
@@ -91,17 +106,65 @@ impl SolarPreset {
         match self {
             Self::Low => "low",
             Self::Mean => "mean",
-            Self::Worst => "worst",
+            Self::High => "high",
+            Self::Extreme => "extreme",
         }
     }
+}
+
+impl std::str::FromStr for SolarPreset {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "worst" => Err(
+                "\"worst\" is now called \"extreme\" (F10.7 250 / 250, Ap 50: outside \
+                 the ITA envelope at 250 km, a stress case); the design case is \"high\""
+                    .into(),
+            ),
+            _ => Self::ALL
+                .into_iter()
+                .find(|p| p.name() == s)
+                .ok_or_else(|| {
+                    format!("unknown preset {s:?}: expected low, mean, high or extreme")
+                }),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for SolarPreset {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// Solar and geomagnetic activity as NRLMSISE-00 takes it (held constant over a run).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SolarActivity {
+    /// F10.7 of the previous day, sfu.
+    pub f107_daily: f64,
+    /// 81-day centred mean of F10.7, sfu.
+    pub f107_81day: f64,
+    /// Daily Ap (also used for every 3-hour slot of the Ap history).
+    pub ap: f64,
 }
 
 /// NRLMSISE-00 atmosphere and its short-term variability.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AtmosphereConfig {
-    /// Solar activity preset.
+    /// Solar activity preset; the three keys below, where given, override its values.
     pub solar: SolarPreset,
+    /// F10.7 of the previous day, sfu (60..400); default: the preset's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub f107_daily: Option<f64>,
+    /// 81-day mean F10.7, sfu (60..400); default: the preset's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub f107_81day: Option<f64>,
+    /// Daily Ap (0..400); default: the preset's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ap: Option<f64>,
     /// Std of the first-order Gauss-Markov density multiplier (0..0.5).
     pub variability_sigma: f64,
     /// Its correlation time, s (> 0).
@@ -109,6 +172,27 @@ pub struct AtmosphereConfig {
     /// Interval between NRLMSISE-00 evaluations, s, a multiple of T; density in between is
     /// extrapolated linearly from the last two samples. 0 = evaluate at every RK stage.
     pub update_interval_s: f64,
+}
+
+impl AtmosphereConfig {
+    /// The activity in force: the preset with any explicit value in its place.
+    pub fn activity(&self) -> SolarActivity {
+        let p = self.solar.activity();
+        SolarActivity {
+            f107_daily: self.f107_daily.unwrap_or(p.f107_daily),
+            f107_81day: self.f107_81day.unwrap_or(p.f107_81day),
+            ap: self.ap.unwrap_or(p.ap),
+        }
+    }
+
+    /// The preset's name, or `custom` when an explicit value differs from it.
+    pub fn activity_name(&self) -> &'static str {
+        if self.activity() == self.solar.activity() {
+            self.solar.name()
+        } else {
+            "custom"
+        }
+    }
 }
 
 /// Main geomagnetic field and the spacecraft's residual dipole.
@@ -161,6 +245,11 @@ pub struct ItaConfig {
     pub misalignment_azimuth_deg: f64,
     /// Point of application of the thrust, body axes, m (aft end, small lateral offset).
     pub position_m: [f64; 3],
+    /// Delivered over commanded thrust (K_t of eq. 8 against the value the flight software
+    /// assumes), 0.5..1.5.
+    pub scale_factor: f64,
+    /// First-order response time constant of the thrust, s (0 = instantaneous), 0..1.
+    pub time_constant_s: f64,
 }
 
 /// Micro-thruster assemblies: 8 unidirectional thrusters on two rings (see `actuators`).
@@ -177,6 +266,13 @@ pub struct MtaConfig {
     pub radius_m: f64,
     /// Cant of each thrust from radial towards tangential (gives roll authority), deg (1..89).
     pub cant_deg: f64,
+    /// Delivered over commanded thrust per unit (K_m of eq. 8), 0.5..1.5 each.
+    pub scale_factors: [f64; N_MTA],
+    /// Misalignment of each unit's thrust direction from the design, deg (0..10), about an
+    /// axis normal to it drawn per unit from the `mta.<k>.misalignment` stream.
+    pub misalignment_deg: f64,
+    /// First-order response time constant of the thrust, s (0 = instantaneous), 0..1.
+    pub time_constant_s: f64,
 }
 
 /// Gradiometer (eq. 9): root-PSD shape S0 sqrt(1 + (f_lo/f)^2 + (f/f_hi)^4) plus random bias.
@@ -195,6 +291,10 @@ pub struct GradiometerConfig {
     pub linear_bias: f64,
     /// Std of the random constant angular bias per axis, rad/s^2.
     pub angular_bias: f64,
+    /// Time constant of the readout low-pass, s (0..1; 0 = the ideal frame mean, the embedded
+    /// model's z^-1 of eq. 16). The frame means pass F(z) = (1 - p) / (1 - p z^-1), p =
+    /// exp(-T / tau), before the noise is added.
+    pub readout_time_constant_s: f64,
 }
 
 /// GPS receiver (eq. 10).
@@ -314,6 +414,16 @@ impl PlantConfig {
             ));
         }
         let a = &self.atmosphere;
+        // NRLMSISE-00's fitted range of solar flux and geomagnetic index.
+        for (key, v, lo, hi) in [
+            ("plant.atmosphere.f107_daily", a.f107_daily, 60.0, 400.0),
+            ("plant.atmosphere.f107_81day", a.f107_81day, 60.0, 400.0),
+            ("plant.atmosphere.ap", a.ap, 0.0, 400.0),
+        ] {
+            if let Some(v) = v {
+                range(key, v, lo, hi)?;
+            }
+        }
         range(
             "plant.atmosphere.variability_sigma",
             a.variability_sigma,
@@ -386,12 +496,19 @@ impl PlantConfig {
             360.0,
         )?;
         finite3("plant.ita.position_m", &t.position_m)?;
+        range("plant.ita.scale_factor", t.scale_factor, 0.5, 1.5)?;
+        range("plant.ita.time_constant_s", t.time_constant_s, 0.0, 1.0)?;
         let u = &self.mta;
         positive("plant.mta.max_thrust_mn", u.max_thrust_mn)?;
         range("plant.mta.noise_un_rthz", u.noise_un_rthz, 0.0, 1000.0)?;
         positive("plant.mta.arm_m", u.arm_m)?;
         positive("plant.mta.radius_m", u.radius_m)?;
         range("plant.mta.cant_deg", u.cant_deg, 1.0, 89.0)?;
+        for (k, v) in u.scale_factors.iter().enumerate() {
+            range(&format!("plant.mta.scale_factors[{k}]"), *v, 0.5, 1.5)?;
+        }
+        range("plant.mta.misalignment_deg", u.misalignment_deg, 0.0, 10.0)?;
+        range("plant.mta.time_constant_s", u.time_constant_s, 0.0, 1.0)?;
         let gr = &self.gradiometer;
         range("plant.gradiometer.linear_noise", gr.linear_noise, 0.0, 1e-3)?;
         range(
@@ -409,6 +526,12 @@ impl PlantConfig {
         )?;
         range("plant.gradiometer.linear_bias", gr.linear_bias, 0.0, 1e-2)?;
         range("plant.gradiometer.angular_bias", gr.angular_bias, 0.0, 1e-2)?;
+        range(
+            "plant.gradiometer.readout_time_constant_s",
+            gr.readout_time_constant_s,
+            0.0,
+            1.0,
+        )?;
         let p = &self.gps;
         let period = frames_of("plant.gps.period_s", p.period_s, false)?;
         let latency = frames_of("plant.gps.latency_s", p.latency_s, true)?;

@@ -20,6 +20,7 @@ pub mod aero;
 pub mod config;
 pub mod dynamics;
 pub mod earth;
+pub mod envelope;
 mod error;
 pub mod gravity;
 pub mod magnetic;

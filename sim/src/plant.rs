@@ -158,7 +158,7 @@ impl Plant {
             epoch,
             theta0,
             gravity,
-            atmosphere: Atmosphere::new(atm.solar),
+            atmosphere: Atmosphere::new(atm.activity()),
             igrf,
             mass: sc.mass_kg,
             inertia,
@@ -493,12 +493,19 @@ impl Plant {
     /// circular orbit, attitude on LORF, no density variability, N. The orbit is rotated
     /// rigidly about its normal (J2 moves it by ~0.07 deg in one revolution, negligible here).
     pub fn drag_along_initial_orbit(&self, samples: usize) -> Vec<f64> {
+        self.drag_over_revolutions(1.0, samples)
+    }
+
+    /// [`Self::drag_along_initial_orbit`] over `revolutions` turns (the Earth turns beneath,
+    /// so a day of them crosses every longitude), `per_rev` samples a turn.
+    pub fn drag_over_revolutions(&self, revolutions: f64, per_rev: usize) -> Vec<f64> {
         let (r0, v0) = (self.state.r, self.state.v);
         let h = nalgebra::Unit::new_normalize(r0.cross(&v0));
         let n = orbit_rate(&r0, &v0);
+        let samples = (revolutions * per_rev as f64).ceil() as usize;
         (0..samples)
             .map(|k| {
-                let u = k as f64 * std::f64::consts::TAU / samples as f64;
+                let u = k as f64 * std::f64::consts::TAU / per_rev as f64;
                 let rot = nalgebra::Rotation3::from_axis_angle(&h, u);
                 let (r, v) = (rot * r0, rot * v0);
                 let rho = self.density_exact(u / n, &r);
@@ -512,6 +519,11 @@ impl Plant {
                 .x
             })
             .collect()
+    }
+
+    /// Orbital period of the initial orbit, s.
+    pub fn initial_period(&self) -> f64 {
+        std::f64::consts::TAU / orbit_rate(&self.state.r, &self.state.v)
     }
 
     /// Mean of [`Self::drag_along_initial_orbit`] over 180 points, N: the open-loop ITA level

@@ -11,13 +11,18 @@ use dfac_ipc::FRAME_PERIOD_S;
 const AXES: [&str; 3] = ["x", "y", "z"];
 
 /// Six-axis gradiometer (eq. 9): y_h(i) = F_h a_h(i) + v_h(i) + b_h(i). F_h is the mean over
-/// the past frame, which is the one-sample delay of eq. 16 for a zero-order-held command.
+/// the past frame (the one-sample delay of eq. 16 for a zero-order-held command) through the
+/// readout low-pass (1 - p) / (1 - p z^-1): the embedded model's z^-1 is then only nominal.
 #[derive(Clone, Debug)]
 pub struct Gradiometer {
     /// Linear axes x, y, z.
     pub linear: [GradiometerAxis; 3],
     /// Angular axes x, y, z.
     pub angular: [GradiometerAxis; 3],
+    /// Readout pole p = exp(-T / tau) (0 = ideal frame mean).
+    pole: f64,
+    /// Readout filter states (linear x, y, z, angular x, y, z); `None` until the first frame.
+    state: Option<[f64; 6]>,
 }
 
 impl Gradiometer {
@@ -33,17 +38,32 @@ impl Gradiometer {
             };
             GradiometerAxis::new(&spec, streams, &format!("grad.{kind}.{}", AXES[c]))
         };
+        let tau = cfg.readout_time_constant_s;
         Self {
             linear: core::array::from_fn(|c| axis("lin", c, cfg.linear_noise, cfg.linear_bias)),
             angular: core::array::from_fn(|c| axis("ang", c, cfg.angular_noise, cfg.angular_bias)),
+            pole: if tau > 0.0 {
+                (-FRAME_PERIOD_S / tau).exp()
+            } else {
+                0.0
+            },
+            state: None,
         }
     }
 
-    /// Measure the frame-mean linear and angular accelerations (body axes).
+    /// Measure the frame-mean linear and angular accelerations (body axes). The readout
+    /// filter starts settled on the first frame's input.
     pub fn measure(&mut self, a_lin: &Vector3<f64>, a_ang: &Vector3<f64>) -> ([f64; 3], [f64; 3]) {
+        let input = [a_lin.x, a_lin.y, a_lin.z, a_ang.x, a_ang.y, a_ang.z];
+        let p = self.pole;
+        let state = self.state.get_or_insert(input);
+        for (s, u) in state.iter_mut().zip(input) {
+            *s = p * *s + (1.0 - p) * u;
+        }
+        let out = *state;
         (
-            core::array::from_fn(|c| a_lin[c] + self.linear[c].sample()),
-            core::array::from_fn(|c| a_ang[c] + self.angular[c].sample()),
+            core::array::from_fn(|c| out[c] + self.linear[c].sample()),
+            core::array::from_fn(|c| out[3 + c] + self.angular[c].sample()),
         )
     }
 }

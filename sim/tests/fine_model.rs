@@ -407,7 +407,7 @@ mod drag {
             [[4.83, 9.57, 6.98], [5.46, 10.81, 7.89], [6.30, 12.48, 9.10]],
         ),
         (
-            SolarPreset::Worst,
+            SolarPreset::Extreme,
             [
                 [8.51, 17.71, 12.86],
                 [9.62, 20.02, 14.54],
@@ -504,5 +504,54 @@ mod integrator {
         assert!(dr < 1e-3, "position difference {dr} m");
         assert!(da < 8e-11, "accel difference {da:e}");
         assert!(dw < 8e-11, "angular accel difference {dw:e}");
+    }
+}
+
+mod envelope {
+    use super::common::default_config;
+    use dfac_sim::config::SolarPreset;
+    use dfac_sim::envelope::{ita_envelope, MARGIN};
+    use dfac_sim::Plant;
+
+    /// Peak along-track drag over a day of the initial orbit at `altitude_km`, N, computed here
+    /// from the plant's drag samples (the envelope's own search is not reused).
+    fn peak(solar: SolarPreset, altitude_km: f64) -> f64 {
+        let mut cfg = default_config();
+        cfg.atmosphere.solar = solar;
+        cfg.orbit.altitude_km = altitude_km;
+        let p = Plant::new(&cfg, 0).unwrap();
+        p.drag_over_revolutions(86_400.0 / p.initial_period(), 90)
+            .into_iter()
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn extreme_activity_at_250_km_is_outside_and_the_lowest_altitude_is_the_boundary() {
+        let mut cfg = default_config();
+        cfg.atmosphere.solar = SolarPreset::Extreme;
+        let e = ita_envelope(&cfg).unwrap();
+        let limit = (1.0 - MARGIN) * 20e-3;
+        assert!(!e.inside, "{e:?}");
+        // The drag model's peak exceeds the ITA's 20 mN (PARAMETERS.md: 22.3 mN).
+        assert!(e.drag_range_n[1] > 20e-3, "{e:?}");
+        let h = e.lowest_altitude_km.unwrap();
+        // The boundary: inside at h, outside 0.2 km below (the search resolves 0.1 km).
+        assert!(peak(SolarPreset::Extreme, h) <= limit, "{h} km");
+        assert!(peak(SolarPreset::Extreme, h - 0.2) > limit, "{h} km");
+        // Between 250 km and PARAMETERS.md's 265 km, where the peak is ~17 mN.
+        assert!((250.0..265.0).contains(&h), "{h} km");
+    }
+
+    #[test]
+    fn high_activity_at_250_km_is_inside_with_margin() {
+        let e = ita_envelope(&default_config()).unwrap();
+        assert!(e.inside, "{e:?}");
+        assert!(e.drag_range_n[1] <= (1.0 - MARGIN) * 20e-3, "{e:?}");
+        assert!(e.lowest_altitude_km.unwrap() <= 250.0, "{e:?}");
+        // Lower activity: inside from a lower altitude.
+        let mut cfg = default_config();
+        cfg.atmosphere.solar = SolarPreset::Mean;
+        let m = ita_envelope(&cfg).unwrap();
+        assert!(m.lowest_altitude_km < e.lowest_altitude_km, "{m:?} {e:?}");
     }
 }

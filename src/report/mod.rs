@@ -6,6 +6,7 @@
 //! is `report.welch_nperseg` samples, or the largest power of two that fits a shorter run; the
 //! settings used are recorded in `summary.json`.
 
+pub mod envelope;
 pub mod psd;
 pub mod svg;
 pub mod table1;
@@ -70,8 +71,10 @@ pub struct Summary {
     pub scenario: String,
     /// Run seed.
     pub seed: u64,
-    /// Solar preset.
+    /// Solar activity preset (`custom` when explicit values replace it).
     pub solar: &'static str,
+    /// The activity in force.
+    pub activity: dfac_sim::config::SolarActivity,
     /// Frames simulated.
     pub frames: u64,
     /// Simulated time, s.
@@ -90,6 +93,8 @@ pub struct Summary {
     pub welch: WelchUsed,
     /// Along-track drag.
     pub drag: DragStats,
+    /// The environment against the ITA's thrust range.
+    pub envelope: envelope::Envelope,
     /// TABLE 1 cells (informative in open loop).
     pub table1: Vec<Cell>,
     /// Every PSD and RMS cell passes (closed loop: the exit status follows it).
@@ -381,7 +386,8 @@ fn analyse(
         mode,
         scenario: scn.run.name.clone(),
         seed: scn.run.seed,
-        solar: scn.plant.atmosphere.solar.name(),
+        solar: scn.plant.atmosphere.activity_name(),
+        activity: scn.plant.atmosphere.activity(),
         frames: run.frames,
         sim_time_s: run.sim_time_s,
         wall_time_s: run.wall_time_s,
@@ -410,6 +416,7 @@ fn analyse(
         table1_failures: failures,
         table1: table,
         dfac_counters: run.counters,
+        envelope: envelope::Envelope::new(scn, run).context("evaluating the ITA envelope")?,
         pil_link: run.link.clone(),
         files: figs.files,
     };
@@ -432,8 +439,16 @@ pub fn markdown(s: &Summary) -> String {
     let _ = writeln!(m, "# DFAC run report: {}\n", s.scenario);
     let _ = writeln!(
         m,
-        "Mode `{}`, seed {}, solar activity `{}`; {:.0} s simulated in {:.2} s wall (x{:.0} real time).\n",
-        s.mode, s.seed, s.solar, s.sim_time_s, s.wall_time_s, s.real_time_factor
+        "Mode `{}`, seed {}, solar activity `{}` (F10.7 {} / 81-day {}, Ap {}); {:.0} s simulated in {:.2} s wall (x{:.0} real time).\n",
+        s.mode,
+        s.seed,
+        s.solar,
+        s.activity.f107_daily,
+        s.activity.f107_81day,
+        s.activity.ap,
+        s.sim_time_s,
+        s.wall_time_s,
+        s.real_time_factor
     );
     let _ = writeln!(m, "Command hash `{}`\n", s.command_hash);
     let _ = writeln!(
@@ -468,6 +483,8 @@ pub fn markdown(s: &Summary) -> String {
             s.table1.len()
         );
     }
+    m.push_str(&s.envelope.markdown(s.solar));
+    m.push('\n');
     if let Some(c) = &s.dfac_counters {
         let _ = writeln!(
             m,

@@ -56,7 +56,10 @@ pub struct Nominal {
     pub mass: f64,
     /// Principal inertias (the embedded model uses the diagonal), kg m^2.
     pub inertia: [f64; 3],
-    /// B_m: (F_y, F_z, C_x, C_y, C_z) per newton of each MTA.
+    /// B_t of eq. 24 in force/torque units: (F_x, F_y, F_z, C_x, C_y, C_z) per unit ITA
+    /// command (the believed scale factor, direction and lever arm).
+    pub b_ita: [f64; 6],
+    /// B_m: (F_y, F_z, C_x, C_y, C_z) per unit command of each MTA (geometry times scale).
     pub b_mta: SMatrix<f64, 5, N_MTA>,
     /// Maximum MTA thrust, N.
     pub mta_max: f64,
@@ -111,8 +114,10 @@ pub struct Counters {
     pub stu_rejected: u32,
     /// Frames without a star-tracker quaternion.
     pub stu_missing: u32,
-    /// Frames with the ITA demand outside its range.
+    /// Frames with the ITA demand outside its range (either end).
     pub ita_saturated: u32,
+    /// Frames with the ITA demand above its maximum: drag the thruster cannot compensate.
+    pub ita_above_range: u32,
     /// Frames with the ITA command slew-limited.
     pub ita_slew_limited: u32,
     /// Frames with lateral force dropped.
@@ -173,6 +178,14 @@ impl Dfac {
             positive("inertia", i)?;
         }
         positive("ita_range[1]", n.ita_range[1])?;
+        // The ITA must push along track: B_tx > 0 (a believed tilt below 90 deg).
+        positive("b_ita[0]", n.b_ita[0])?;
+        if !n.b_ita.iter().all(|x| x.is_finite()) {
+            return Err(DfacError::Nominal {
+                name: "b_ita",
+                value: f64::NAN,
+            });
+        }
         positive("ita_slew", n.ita_slew)?;
         let gains = Gains::new(&cfg.eigenvalues, n.t, n.gps_period)?;
         let alloc = Allocator::new(n.b_mta, n.mta_max)?;
@@ -393,23 +406,30 @@ impl Dfac {
             health |= health::REFERENCE_NOT_READY;
         }
 
-        // Drag-free law (eq. 25), forces and torques with the nominal mass and inertia.
+        // Drag-free law (eq. 25), forces and torques with the nominal mass and inertia: the ITA
+        // command for the along-track force, B_tx u_t = -d_lx m.
         let n = self.nominal;
-        let (u_t, saturated, slewed) = self.ita_command(-d_lin[0] * n.mass);
+        let b_t = n.b_ita;
+        let demand_t = -d_lin[0] * n.mass / b_t[0];
+        let (u_t, saturated, slewed) = self.ita_command(demand_t);
         if saturated {
             health |= health::ITA_SATURATED;
             self.counters.ita_saturated += 1;
+            if demand_t > n.ita_range[1] {
+                self.counters.ita_above_range += 1;
+            }
         }
         if slewed {
             health |= health::ITA_SLEW_LIMITED;
             self.counters.ita_slew_limited += 1;
         }
+        // The MTAs take the rest, less the ITA's known coupling -B_t,yz u_t, -B_ta u_t.
         let demand = Demand::new(
-            -d_lin[1] * n.mass,
-            -d_lin[2] * n.mass,
-            (c_q[0] - d_ang[0]) * n.inertia[0],
-            (c_q[1] - d_ang[1]) * n.inertia[1],
-            (c_q[2] - d_ang[2]) * n.inertia[2],
+            -d_lin[1] * n.mass - b_t[1] * u_t,
+            -d_lin[2] * n.mass - b_t[2] * u_t,
+            (c_q[0] - d_ang[0]) * n.inertia[0] - b_t[3] * u_t,
+            (c_q[1] - d_ang[1]) * n.inertia[1] - b_t[4] * u_t,
+            (c_q[2] - d_ang[2]) * n.inertia[2] - b_t[5] * u_t,
         );
         let a = self.alloc.allocate(&demand);
         if a.force_scale < 1.0 {
@@ -424,11 +444,15 @@ impl Dfac {
         // Embedded-model updates with what is actually commanded.
         let u_m = SMatrix::<f64, N_MTA, 1>::from_column_slice(&a.thrust);
         let w = self.alloc.matrix() * u_m;
-        let applied_lin = [u_t / n.mass, w[0] / n.mass, w[1] / n.mass];
+        let applied_lin = [
+            b_t[0] * u_t / n.mass,
+            (w[0] + b_t[1] * u_t) / n.mass,
+            (w[1] + b_t[2] * u_t) / n.mass,
+        ];
         let applied_ang = [
-            w[2] / n.inertia[0],
-            w[3] / n.inertia[1],
-            w[4] / n.inertia[2],
+            (w[2] + b_t[3] * u_t) / n.inertia[0],
+            (w[3] + b_t[4] * u_t) / n.inertia[1],
+            (w[4] + b_t[5] * u_t) / n.inertia[2],
         ];
         for c in 0..3 {
             self.ml1_lin[c].update(applied_lin[c]);
