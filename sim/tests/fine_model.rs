@@ -397,7 +397,7 @@ mod drag {
     /// "expected" ranges (worst 6.3..12.8 mN, max/min 1.5..1.8) are not reproduced by NRLMSISE-00
     /// for a 250 km mean-altitude orbit: they correspond to a constant ~265-270 km. These
     /// independent figures replace them (see the closing note of the fine-model issue).
-    const PYMSIS: [(SolarPreset, [[f64; 3]; 3]); 3] = [
+    const PYMSIS: [(SolarPreset, [[f64; 3]; 3]); 4] = [
         (
             SolarPreset::Low,
             [[1.91, 4.53, 3.01], [2.16, 5.13, 3.40], [2.49, 5.91, 3.93]],
@@ -405,6 +405,14 @@ mod drag {
         (
             SolarPreset::Mean,
             [[4.83, 9.57, 6.98], [5.46, 10.81, 7.89], [6.30, 12.48, 9.10]],
+        ),
+        (
+            SolarPreset::High,
+            [
+                [6.61, 13.43, 9.76],
+                [7.47, 15.19, 11.04],
+                [8.62, 17.52, 12.74],
+            ],
         ),
         (
             SolarPreset::Extreme,
@@ -540,6 +548,31 @@ mod envelope {
         assert!(peak(SolarPreset::Extreme, h - 0.2) > limit, "{h} km");
         // Between 250 km and PARAMETERS.md's 265 km, where the peak is ~17 mN.
         assert!((250.0..265.0).contains(&h), "{h} km");
+    }
+
+    /// `tools/refgen/dragcheck.py` (c), pymsis 0.13.0 NRLMSISE-00 along the same circle with its
+    /// own geometry and bisection: (peak drag at 250 km mN, lowest altitude within 18 mN km).
+    const PYMSIS_ENVELOPE: [(SolarPreset, f64, f64); 4] = [
+        (SolarPreset::Low, 5.71, 214.7),
+        (SolarPreset::Mean, 12.21, 235.3),
+        (SolarPreset::High, 17.14, 247.9),
+        (SolarPreset::Extreme, 22.54, 260.6),
+    ];
+
+    #[test]
+    fn envelope_matches_an_independent_pymsis_computation() {
+        for (solar, peak_mn, lowest_km) in PYMSIS_ENVELOPE {
+            let mut cfg = default_config();
+            cfg.atmosphere.solar = solar;
+            let e = ita_envelope(&cfg).unwrap();
+            // tobari is within 0.9 % of pymsis; the references are rounded to 0.01 mN.
+            let p = e.drag_range_n[1] * 1e3;
+            assert!(((p - peak_mn) / peak_mn).abs() < 0.01, "{solar:?}: {p} mN");
+            // A 0.9 % density difference moves the boundary by H * 0.009 ~ 0.4 km (scale
+            // height H ~ 40 km); both searches resolve 0.1 km.
+            let h = e.lowest_altitude_km.unwrap();
+            assert!((h - lowest_km).abs() < 0.6, "{solar:?}: {h} km");
+        }
     }
 
     #[test]
