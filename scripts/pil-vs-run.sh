@@ -10,8 +10,8 @@ spin=${1:-50}
 cargo build --release -q
 out=$(mktemp -d)
 for round in 1 2 3; do
-  target/release/dfac run --duration 5400 --quiet --out "$out/run-$round" >/dev/null 2>&1 || true
-  target/release/dfac pil --duration 5400 --spin-us "$spin" --quiet --out "$out/pil-$round" >/dev/null 2>&1 || true
+  target/release/dfac run --duration 5400 --telemetry-every 1 --quiet --out "$out/run-$round" >/dev/null 2>&1 || true
+  target/release/dfac pil --duration 5400 --telemetry-every 1 --spin-us "$spin" --quiet --out "$out/pil-$round" >/dev/null 2>&1 || true
 done
 python3 - "$out" "$spin" <<'PY'
 import json, statistics, sys

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# End-to-end wall time of `dfac run` on the default scenario (6 h simulated), closed loop and
-# open loop alternately, 3 rounds, with and without telemetry.csv; prints each run's loop wall
+# End-to-end wall time of `dfac run` on the default scenario (24 h simulated), closed loop and
+# open loop alternately, 3 rounds, without telemetry.csv, with the default one (every 10th
+# frame) and with every frame; prints each run's loop wall
 # time (summary.json), the process time, and the medians. Usage: scripts/run-times.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,12 +9,13 @@ cargo build --release -q
 out=$(mktemp -d)
 declare -A loop proc
 for round in 1 2 3; do
-  for mode in closed open closed-csv; do
+  for mode in closed open closed-default closed-csv; do
     args=(run --quiet --out "$out/$mode-$round")
     case $mode in
       open) args+=(--open-loop --telemetry-every 0) ;;
       closed) args+=(--telemetry-every 0) ;;
-      closed-csv) ;;
+      closed-default) ;;
+      closed-csv) args+=(--telemetry-every 1) ;;
     esac
     t0=$(date +%s.%N)
     target/release/dfac "${args[@]}" >/dev/null 2>&1 || true   # exit 1 = TABLE 1 not met
@@ -25,8 +27,9 @@ for round in 1 2 3; do
 done
 med() { python3 -c "import statistics,sys; v=[float(x) for x in sys.argv[1:]]; print(f'{statistics.median(v):.3f}')" $1; }
 printf "%-12s %-28s %-28s %s\n" mode "loop wall s (3 runs)" "process s (3 runs)" "median loop / process; real-time factor"
-for mode in closed open closed-csv; do
+sim=$(python3 -c "import json; print(json.load(open('$out/closed-1/summary.json'))['sim_time_s'])")
+for mode in closed open closed-default closed-csv; do
   ml=$(med "${loop[$mode]}"); mp=$(med "${proc[$mode]}")
-  printf "%-12s %-28s %-28s %s / %s; x%.0f\n" "$mode" "${loop[$mode]}" "${proc[$mode]}" "$ml" "$mp" "$(python3 -c "print(21600/$ml)")"
+  printf "%-12s %-28s %-28s %s / %s; x%.0f\n" "$mode" "${loop[$mode]}" "${proc[$mode]}" "$ml" "$mp" "$(python3 -c "print($sim/$ml)")"
 done
 rm -rf "$out"

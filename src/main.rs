@@ -184,8 +184,10 @@ enum Command {
         /// Results folder (default: runs/<name>-seed<seed>-<UTC time>).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
-        /// Write every N-th frame to telemetry.csv; 0 writes none.
-        #[arg(long, value_name = "N", default_value_t = 1)]
+        /// Write every N-th frame to telemetry.csv (10 = once per simulated second, 36 MB for
+        /// the 24 h default; 1 = every frame); 0 writes none. The report always analyses
+        /// every frame.
+        #[arg(long, value_name = "N", default_value_t = 10)]
         telemetry_every: u64,
         /// No progress bar.
         #[arg(long, short)]
@@ -205,8 +207,10 @@ enum Command {
         /// Results folder.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
-        /// Write every N-th frame to telemetry.csv; 0 writes none.
-        #[arg(long, value_name = "N", default_value_t = 1)]
+        /// Write every N-th frame to telemetry.csv (10 = once per simulated second, 36 MB for
+        /// the 24 h default; 1 = every frame); 0 writes none. The report always analyses
+        /// every frame.
+        #[arg(long, value_name = "N", default_value_t = 10)]
         telemetry_every: u64,
         /// No progress bar.
         #[arg(long, short)]
@@ -269,6 +273,9 @@ enum Command {
         /// Results folder.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// The plant writes every N-th frame to telemetry.csv; 0 writes none.
+        #[arg(long, value_name = "N", default_value_t = 10)]
+        telemetry_every: u64,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -449,6 +456,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             run_id,
             spin_us,
             out,
+            telemetry_every,
             quiet,
         } => {
             let wall = if wall_clock {
@@ -464,7 +472,15 @@ fn run(cli: Cli) -> Result<(), Failure> {
             } else {
                 None
             };
-            pil(&scenario, spin_us, wall, run_id, out, quiet)
+            pil(
+                &scenario,
+                spin_us,
+                wall,
+                run_id,
+                out,
+                telemetry_every,
+                quiet,
+            )
         }
         Command::Monitor {
             run_id,
@@ -620,6 +636,7 @@ fn pil(
     wall: Option<PilWall>,
     run_id: Option<String>,
     out: Option<PathBuf>,
+    telemetry_every: u64,
     quiet: bool,
 ) -> Result<(), Failure> {
     let scn = load(scenario)?;
@@ -697,7 +714,12 @@ fn pil(
     if let Some([f, ms]) = wall.as_ref().and_then(|w| w.faults.late_plant) {
         plant_wall.extend(["--late-plant".into(), format!("{f}:{ms}")]);
     }
-    plant_wall.extend(["--out".into(), out_dir.display().to_string()]);
+    plant_wall.extend([
+        "--out".into(),
+        out_dir.display().to_string(),
+        "--telemetry-every".into(),
+        telemetry_every.to_string(),
+    ]);
     if quiet {
         plant_wall.push("--quiet".into());
     }

@@ -224,7 +224,11 @@ mod cli {
                 .unwrap();
         assert_eq!(t["counters"]["frames"], 12_000);
         let csv = std::fs::read_to_string(out.join("telemetry.csv")).unwrap();
-        assert_eq!(csv.lines().count(), 12_001, "header + one row per frame");
+        assert_eq!(
+            csv.lines().count(),
+            1_201,
+            "header + one row per 10 frames (the default, 1 Hz)"
+        );
         // The resolved scenario reloads to the same run.
         let again = dfac(&[
             "scenario",

@@ -61,6 +61,10 @@ fn default_scenario_meets_table1_for_seeds_1_to_5() {
         assert!(s.table1_pass, "seed {seed}");
         assert!(s.envelope.model.inside, "seed {seed}: {:?}", s.envelope);
         // Inside the envelope the ITA demand never exceeds its range.
-        assert_eq!(s.envelope.demand_above_ita_max_share, Some(0.0), "seed {seed}");
+        assert_eq!(
+            s.envelope.demand_above_ita_max_share,
+            Some(0.0),
+            "seed {seed}"
+        );
     }
 }
