@@ -6,6 +6,7 @@
 //! is `report.welch_nperseg` samples, or the largest power of two that fits a shorter run; the
 //! settings used are recorded in `summary.json`.
 
+pub mod lowpass;
 pub mod psd;
 pub mod svg;
 pub mod table1;

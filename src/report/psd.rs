@@ -151,6 +151,14 @@ pub enum PsdError {
         /// The segment length it was compared with.
         nperseg: usize,
     },
+    /// A series' length is not the one the estimator was planned for.
+    #[error("series length {len} is not the planned length {planned}")]
+    LengthMismatch {
+        /// Length of the rejected series.
+        len: usize,
+        /// The planned length.
+        planned: usize,
+    },
     /// A sample is NaN or infinite.
     #[error("sample x[{index}] is not finite: {value}")]
     NonFiniteSample {
