@@ -67,7 +67,12 @@ pub struct ReportConfig {
     /// Welch segment length, samples (the largest power of two that fits is used for shorter
     /// runs, and recorded).
     pub welch_nperseg: usize,
-    /// Welch overlap as a fraction of the segment (0..0.9).
+    /// Welch segment length of the F0 PSD cells, samples: segments of at least two orbits, so
+    /// that the orbital line (~0.19 mHz) lies above the first bin (the largest power of two that
+    /// fits is used for shorter runs, and recorded). The F1 and F2 cells and the figures use
+    /// `welch_nperseg`; the F0 RMS is computed over the whole analysed span, not from bins.
+    pub f0_welch_nperseg: usize,
+    /// Welch overlap as a fraction of the segment (0..0.9), for both estimates.
     pub welch_overlap: f64,
 }
 
@@ -205,13 +210,17 @@ impl Scenario {
             30.0 * 86_400.0,
         )?;
         range("report.welch_overlap", self.report.welch_overlap, 0.0, 0.9)?;
-        let n = self.report.welch_nperseg;
-        if !(16..=1 << 24).contains(&n) {
-            return Err(ScenarioError::Range {
-                key: "report.welch_nperseg".into(),
-                value: n.to_string(),
-                expected: "must be in [16, 16777216]".into(),
-            });
+        for (key, n) in [
+            ("report.welch_nperseg", self.report.welch_nperseg),
+            ("report.f0_welch_nperseg", self.report.f0_welch_nperseg),
+        ] {
+            if !(16..=1 << 24).contains(&n) {
+                return Err(ScenarioError::Range {
+                    key: key.into(),
+                    value: n.to_string(),
+                    expected: "must be in [16, 16777216]".into(),
+                });
+            }
         }
         if self.run.name.is_empty()
             || !self
@@ -394,5 +403,17 @@ mod tests {
         assert!(e.contains("plant.epoch") && e.contains("yesterday"), "{e}");
         let e = err("[plant.spacecraft]\nareas_m2 = [1.0, 2.0]\n");
         assert!(e.contains("plant.spacecraft.areas_m2"), "{e}");
+        let e = err("[report]\nf0_welch_nperseg = 8\n");
+        assert!(
+            e.contains("report.f0_welch_nperseg")
+                && e.contains("= 8")
+                && e.contains("[16, 16777216]"),
+            "{e}"
+        );
+        let e = err("[report]\nwelch_nperseg = 33554432\n");
+        assert!(
+            e.contains("report.welch_nperseg") && e.contains("33554432"),
+            "{e}"
+        );
     }
 }
