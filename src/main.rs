@@ -569,12 +569,14 @@ fn simulate(
         summary.real_time_factor
     );
     println!(
-        "  along-track drag {:.2} mN mean ({:.2}..{:.2}); Welch nperseg {} x {} segments",
+        "  along-track drag {:.2} mN mean ({:.2}..{:.2}); Welch nperseg {} x {} segments (F0: {} x {})",
         summary.drag.mean_mn,
         summary.drag.min_mn,
         summary.drag.max_mn,
         summary.welch.nperseg,
-        summary.welch.segments
+        summary.welch.segments,
+        summary.welch_f0.nperseg,
+        summary.welch_f0.segments
     );
     println!("  command hash {}", summary.command_hash);
     if let Some(l) = &summary.pil_link {

@@ -2,9 +2,12 @@
 //! `summary.json` and `report.md`.
 //!
 //! Spectra are of truth signals from the plant, per axis, after `report.transient_s`
-//! (PARAMETERS.md: verification is on truth, after the initial transient). The Welch segment
-//! is `report.welch_nperseg` samples, or the largest power of two that fits a shorter run; the
-//! settings used are recorded in `summary.json`.
+//! (PARAMETERS.md: verification is on truth, after the initial transient). Two Welch estimates:
+//! `report.welch_nperseg` samples per segment for the figures and the F1, F2 cells, and
+//! `report.f0_welch_nperseg` (segments of at least two orbits) for the F0 PSD cells; each is
+//! the largest power of two that fits a shorter run. The F0 RMS is not from Welch bins: it is a
+//! brick-wall low-pass of the whole analysed span ([`lowpass`]). The settings used are recorded
+//! in `summary.json`.
 
 pub mod lowpass;
 pub mod psd;
@@ -19,12 +22,15 @@ use serde::Serialize;
 
 use crate::runner::{DfacCounters, RunOutcome};
 use crate::scenario::Scenario;
+use lowpass::LowPassRms;
 use psd::{Psd, Welch, WelchConfig};
 use svg::{MaskShape, Plot, Series};
 use table1::{Cell, Variable};
 
 const FS: f64 = 1.0 / dfac_ipc::FRAME_PERIOD_S;
 const AXES: [&str; 3] = ["x", "y", "z"];
+const WELCH_METHOD: &str =
+    "window=hann (periodic), detrend=constant, scaling=density, one-sided, average=mean";
 
 /// Welch settings as used, for `summary.json`.
 #[derive(Clone, Debug, Serialize)]
@@ -45,6 +51,21 @@ pub struct WelchUsed {
     pub transient_s: f64,
     /// Window, detrend and scaling, as scipy.signal.welch names them.
     pub method: &'static str,
+}
+
+/// How the F0 RMS cells were computed, for `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct F0RmsUsed {
+    /// The method, in words and formula.
+    pub method: &'static str,
+    /// Upper band edge, Hz (inclusive; DC included).
+    pub f_hi_hz: f64,
+    /// Samples in the span (after the transient), one FFT of this length per series.
+    pub samples: usize,
+    /// DFT bin spacing `fs / samples`, Hz.
+    pub df_hz: f64,
+    /// Positive-frequency bins in the band (besides DC).
+    pub bins: usize,
 }
 
 /// Drag statistics over the run (Fig. 1).
@@ -87,8 +108,12 @@ pub struct Summary {
     pub command_hash: String,
     /// SHA-256 of the sensor and truth streams.
     pub telemetry_hash: String,
-    /// Welch settings used.
+    /// Welch settings of the figures and of the F1 and F2 cells.
     pub welch: WelchUsed,
+    /// Welch settings of the F0 PSD cells (segments of at least two orbits when the run allows).
+    pub welch_f0: WelchUsed,
+    /// How the F0 RMS cells were computed (directly over the analysed span, not from bins).
+    pub f0_rms: F0RmsUsed,
     /// Along-track drag.
     pub drag: DragStats,
     /// TABLE 1 cells (informative in open loop).
@@ -241,9 +266,16 @@ fn analyse(
         nperseg >= 16,
         "run too short for spectra: {samples} samples after the {transient_s} s transient (need at least 16)"
     );
-    let noverlap = ((nperseg as f64 * scn.report.welch_overlap).round() as usize).min(nperseg - 1);
+    let overlap = |n: usize| ((n as f64 * scn.report.welch_overlap).round() as usize).min(n - 1);
+    let noverlap = overlap(nperseg);
     let cfg = WelchConfig::new(FS, nperseg, noverlap);
     let mut welch = Welch::new(cfg).context("Welch configuration")?;
+    // F0: segments of at least two orbits for the PSD cells, and the whole span for the RMS.
+    let nperseg_f0 = scn.report.f0_welch_nperseg.min(pow2_floor(samples));
+    let cfg_f0 = WelchConfig::new(FS, nperseg_f0, overlap(nperseg_f0));
+    let mut welch_f0 = Welch::new(cfg_f0).context("F0 Welch configuration")?;
+    let mut lowpass = LowPassRms::new(FS, samples).context("F0 RMS")?;
+    let mut segments_f0 = 0;
     let mut spectrum = |x: &[f64]| welch.psd(&x[skip..]).context("Welch PSD");
     let c = &run.columns;
     let mut figs = Figures {
@@ -351,9 +383,11 @@ fn analyse(
         let mut psds = Vec::with_capacity(3);
         for (k, col) in cols.iter().enumerate() {
             let span = &col[skip..];
-            let mean = span.iter().sum::<f64>() / span.len() as f64;
             let p = spectrum(col)?;
-            table.extend(table1::judge(var, k, &p, FS, mean));
+            let p0 = welch_f0.psd(span).context("F0 Welch PSD")?;
+            segments_f0 = p0.segments;
+            let rms = lowpass.rms(span, table1::F1_LO).context("F0 RMS")?;
+            table.extend(table1::judge(var, k, &p, &p0, FS, rms));
             psds.push(p);
         }
         figs.three_axis(fig, title, var.unit(), var.name(), var, &psds)?;
@@ -398,8 +432,24 @@ fn analyse(
             df_hz: FS / nperseg as f64,
             samples,
             transient_s,
-            method:
-                "window=hann (periodic), detrend=constant, scaling=density, one-sided, average=mean",
+            method: WELCH_METHOD,
+        },
+        welch_f0: WelchUsed {
+            fs_hz: FS,
+            nperseg: nperseg_f0,
+            noverlap: cfg_f0.noverlap,
+            segments: segments_f0,
+            df_hz: FS / nperseg_f0 as f64,
+            samples,
+            transient_s,
+            method: WELCH_METHOD,
+        },
+        f0_rms: F0RmsUsed {
+            method: lowpass::METHOD,
+            f_hi_hz: table1::F1_LO,
+            samples,
+            df_hz: lowpass.df(),
+            bins: lowpass.last_bin(table1::F1_LO),
         },
         drag: DragStats {
             mean_mn: sum / d.len() as f64 * 1e3,
@@ -449,14 +499,33 @@ pub fn markdown(s: &Summary) -> String {
     let w = &s.welch;
     let _ = writeln!(
         m,
-        "Spectra: Welch {}, nperseg {} ({:.0} s), overlap {}, {} segments, df {:.3e} Hz, after a {} s transient.\n",
-        w.method,
-        w.nperseg,
-        w.nperseg as f64 / w.fs_hz,
-        w.noverlap,
-        w.segments,
-        w.df_hz,
-        w.transient_s
+        "Spectra: Welch {}, after a {} s transient ({} samples analysed):\n",
+        w.method, w.transient_s, w.samples
+    );
+    for (w, what) in [
+        (&s.welch, "figures, F1 and F2 cells"),
+        (&s.welch_f0, "F0 PSD cells"),
+    ] {
+        let _ = writeln!(
+            m,
+            "- {what}: nperseg {} ({:.0} s), overlap {}, {} segments, df {:.3e} Hz",
+            w.nperseg,
+            w.nperseg as f64 / w.fs_hz,
+            w.noverlap,
+            w.segments,
+            w.df_hz
+        );
+    }
+    let r = &s.f0_rms;
+    let _ = writeln!(
+        m,
+        "- F0 RMS (f <= {} Hz, mean included), not from Welch bins: {}; N = {} samples ({:.0} s), df {:.3e} Hz, {} bins besides DC.\n",
+        r.f_hi_hz,
+        r.method,
+        r.samples,
+        r.samples as f64 / w.fs_hz,
+        r.df_hz,
+        r.bins
     );
     if s.mode == "open_loop" {
         let _ = writeln!(m, "Open loop: TABLE 1 is shown for information; no loop is closed, so it is not expected to pass.\n");

@@ -3,8 +3,9 @@
 //! Bounds are on the root of the one-sided PSD per axis and band; F0 also bounds the RMS over
 //! the band. Bands: F0 = f <= 5 mHz, F1 (MBW, eq. 1) = 5..100 mHz, F2 = 100 mHz..5 Hz.
 //! A cell's measured value is the maximum root PSD over the Welch bins in the band (DC
-//! excluded), its margin `20 log10(bound / measured)` dB (positive = met). F0 also has an RMS
-//! cell that includes the mean (see [`judge`]).
+//! excluded), its margin `20 log10(bound / measured)` dB (positive = met). F0's PSD cells come
+//! from a Welch estimate with segments of at least two orbits; F0 also has an RMS cell that
+//! includes the mean, computed over the whole analysed span (see [`judge`]).
 
 use serde::Serialize;
 
@@ -142,28 +143,40 @@ pub struct Cell {
     pub margin_db: f64,
     /// measured <= bound.
     pub pass: bool,
-    /// For F0: RMS over the band, its bound and pass.
+    /// For F0: RMS over the band (mean included, over the whole analysed span), its bound and
+    /// pass.
     pub rms: Option<(f64, f64, bool)>,
 }
 
-/// Judge one variable-axis spectrum in every band that has a bound. `mean` is the series'
-/// mean over the analysed span: F0 (f <= 5 mHz) contains DC, so its RMS is
-/// `sqrt(mean^2 + integral of the PSD over (0, 5 mHz])` (Welch removes the mean per segment,
-/// so the PSD alone would hide a constant offset such as the gradiometer bias left in a).
-pub fn judge(variable: Variable, axis: usize, psd: &Psd, fs: f64, mean: f64) -> Vec<Cell> {
+/// Judge one variable-axis series in every band that has a bound.
+///
+/// `psd` is the main Welch estimate (F1, F2), `psd_f0` the long-segment one (F0 PSD cells:
+/// its segments span at least two orbits, so the orbital line is resolved rather than sitting
+/// below the first bin). `f0_rms` is the series' RMS over F0 (f <= 5 mHz, DC included, so a
+/// constant offset such as the gradiometer bias left in `a` counts), computed directly over the
+/// analysed span ([`super::lowpass`]), not from Welch bins: a Welch estimate removes each
+/// segment's mean and, with segments shorter than the orbit, most of the orbital line with it.
+pub fn judge(
+    variable: Variable,
+    axis: usize,
+    psd: &Psd,
+    psd_f0: &Psd,
+    fs: f64,
+    f0_rms: f64,
+) -> Vec<Cell> {
     let mut cells = Vec::new();
     for band in [Band::F0, Band::F1, Band::F2] {
         let Some(bound) = variable.bound(band) else {
             continue;
         };
         let (lo, hi) = band.range(fs);
-        let Some((at_hz, measured)) = psd.band_max_root(lo, hi) else {
+        let spectrum = if band == Band::F0 { psd_f0 } else { psd };
+        let Some((at_hz, measured)) = spectrum.band_max_root(lo, hi) else {
             continue;
         };
         let rms = (band == Band::F0).then(|| {
-            let r = (mean * mean + psd.band_rms(lo, hi).powi(2)).sqrt();
             let b = variable.rms_bound_f0();
-            (r, b, r <= b)
+            (f0_rms, b, f0_rms <= b)
         });
         cells.push(Cell {
             variable,
