@@ -209,6 +209,15 @@ mod cli {
         // 1200 s minus the 600 s transient = 6000 samples: the segment falls to 4096.
         assert_eq!(s["welch"]["nperseg"], 4096);
         assert_eq!(s["welch"]["noverlap"], 2048);
+        // The F0 estimate falls to the same power of two; the F0 RMS spans all 6000 samples.
+        assert_eq!(s["welch_f0"]["nperseg"], 4096);
+        assert_eq!(s["welch_f0"]["segments"], 1);
+        assert_eq!(s["f0_rms"]["samples"], 6000);
+        assert_eq!(s["f0_rms"]["bins"], 3, "5 mHz x 600 s = 3 bins besides DC");
+        assert!(s["f0_rms"]["method"]
+            .as_str()
+            .unwrap()
+            .starts_with("brick-wall"));
         assert!(s["real_time_factor"].as_f64().unwrap() > 1.0);
         assert_eq!(s["command_hash"].as_str().unwrap().len(), 64);
         assert!(!s["table1"].as_array().unwrap().is_empty());
