@@ -519,7 +519,7 @@ pub fn markdown(s: &Summary) -> String {
     let r = &s.f0_rms;
     let _ = writeln!(
         m,
-        "- F0 RMS (f <= {} Hz, mean included), not from Welch bins: {}; N = {} samples ({:.0} s), df {:.3e} Hz, {} bins besides DC.\n",
+        "- F0 RMS (f <= {} Hz, mean included), not from Welch bins: `{}`; N = {} samples ({:.0} s), df {:.3e} Hz, {} bins besides DC.\n",
         r.f_hi_hz,
         r.method,
         r.samples,
