@@ -275,6 +275,7 @@ mod tests {
         // bins in band (5 mHz x 80550 s = 402.75), the in-band white mean square is
         // sigma^2 (2K + 1) / N (DC once, every other bin with its mirror).
         let k = 402.0;
+        assert_eq!(LowPassRms::new(fs, n).unwrap().last_bin(0.005), 402);
         let nf = n as f64;
         let expect_ms = mean * mean + amp * amp / 2.0 + sigma * sigma * (2.0 * k + 1.0) / nf;
         // Scatter of the estimate (Gaussian noise W_k, E|W_k|^2 = N sigma^2, independent bins):
@@ -304,8 +305,9 @@ mod tests {
             })
             .sum();
         // 5 sd (a 1-in-1.7-million miss for a Gaussian) plus the leakage bound: 0.074 in mean
-        // square (the seed's draw is 0.7 sd off), 0.45 % in RMS; letting in the 8 of out-of-band line power (or the 4 of white
-        // noise above 5 mHz) would be a 39 % (21 %) error in RMS.
+        // square (this seed's draw is 0.7 sd off), 0.45 % in RMS; letting in the 8 of
+        // out-of-band line power (or the 4 of white noise above 5 mHz) would be a 39 % (21 %)
+        // error in RMS.
         let tol = 5.0 * var.sqrt() + leak;
         assert!(
             (ours * ours - expect_ms).abs() <= tol,
