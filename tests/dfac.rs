@@ -611,7 +611,8 @@ mod f0_rms {
     }
 
     /// |H(f)|^2 of a symmetric kernel: (g_0 + 2 sum_j g_j cos(2 pi f j / fs))^2, the cosines by
-    /// the Chebyshev recurrence (rounding grows ~ j eps: 1e-12 over 10^4 taps).
+    /// the Chebyshev recurrence (its rounding grows ~ j eps: 1e-11 over 8 10^4 taps, far below
+    /// the ripple and stopband levels it measures).
     fn power_gain(g: &[f64], f: f64) -> f64 {
         let c1 = (2.0 * PI * f / FS).cos();
         let (mut prev, mut cur) = (1.0, c1);
@@ -691,7 +692,8 @@ mod f0_rms {
         let e_hi = in_band(&g_hi).iter().fold(0.0_f64, |m, &p| m.max(1.0 - p));
         // Above 5 mHz: every bin up to 35 mHz. Blackman side lobes fall monotonically
         // (18 dB/octave), so beyond 35 mHz they stay below what 25..35 mHz shows (160 side
-        // lobes, each sampled by 1.1 bins; the envelope, not each peak, is what matters).
+        // lobes at 1.1 bins each: the bins drift across the lobes, a cycle every 9 lobes, so
+        // the largest sampled values reach the envelope; and only bins matter to the filter).
         let stop_lo = bins(0.005 + 0.5 * df, 0.035)
             .map(|f| power_gain(&g_lo, f))
             .fold(0.0_f64, f64::max);
@@ -754,8 +756,9 @@ mod f0_rms {
                     100.0 * (upper / lower - 1.0),
                     100.0 * (report / mid - 1.0)
                 );
-                // The bracket holds the brick-wall value whatever the spectrum between 2 and
-                // 8 mHz; it must be narrow enough (2 %) to certify agreement to 1 %.
+                // The bracket holds the brick-wall value whatever the spectrum in the
+                // transitions (4.6..5.4 mHz); it must be narrow enough (2 %) to certify
+                // agreement to 1 %.
                 assert!(
                     lower <= report && report <= upper,
                     "{var:?} {axis}: report {report:e} outside [{lower:e}, {upper:e}]"
