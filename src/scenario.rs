@@ -43,6 +43,27 @@ pub struct DfacScenario {
     pub ml3_eigenvalues: [f64; 4],
     /// Attitude control law (2).
     pub attitude_eigenvalues: [f64; 2],
+    /// Start-up on fast attitude loops and the handover to the sets above.
+    pub acquisition: AcquisitionScenario,
+}
+
+/// `[dfac.acquisition]`: the attitude loops' start-up sets and the fixed handover timeline,
+/// in seconds from ML2's start (`dfac_tasks::acquisition`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AcquisitionScenario {
+    /// Off: the fine-pointing sets from the first frame (the behaviour before acquisition).
+    pub enabled: bool,
+    /// ML2 set during acquisition (5).
+    pub ml2_eigenvalues: [f64; 5],
+    /// Attitude-law set during acquisition (2).
+    pub attitude_eigenvalues: [f64; 2],
+    /// Averaging window of the fast ML2's d_q, ending at `seed_s`, s.
+    pub bias_window_s: f64,
+    /// When the fine ML2 is started beside the fast loops from their estimates, s.
+    pub seed_s: f64,
+    /// When the fine ML2 and attitude law take over, s.
+    pub handover_s: f64,
 }
 
 /// Run length and seed.
@@ -226,6 +247,16 @@ impl Scenario {
                 expected: "must be non-empty ASCII letters, digits, '-', '_' or '.'".into(),
             });
         }
+        // The timeline's order (window <= seed < handover) is checked by the DFAC, keyed.
+        let a = &self.dfac.acquisition;
+        range("dfac.acquisition.handover_s", a.handover_s, 0.0, 86_400.0)?;
+        range("dfac.acquisition.seed_s", a.seed_s, 0.0, 86_400.0)?;
+        range(
+            "dfac.acquisition.bias_window_s",
+            a.bias_window_s,
+            0.0,
+            86_400.0,
+        )?;
         self.plant.validate()?;
         self.dfac_config()?;
         Ok(())
@@ -245,6 +276,15 @@ impl Scenario {
                 ml3: d.ml3_eigenvalues,
                 attitude: d.attitude_eigenvalues,
             },
+            acquisition: d.acquisition.enabled.then_some(
+                dfac_tasks::acquisition::AcquisitionSets {
+                    ml2: d.acquisition.ml2_eigenvalues,
+                    attitude: d.acquisition.attitude_eigenvalues,
+                    bias_window_s: d.acquisition.bias_window_s,
+                    seed_s: d.acquisition.seed_s,
+                    handover_s: d.acquisition.handover_s,
+                },
+            ),
             nominal: dfac_tasks::Nominal {
                 t: dfac_ipc::FRAME_PERIOD_S,
                 gps_period: p.gps.period_s,
@@ -372,6 +412,46 @@ mod tests {
         );
         let e = err("[dfac]\nml1_linear_eigenvalues = [0.5, 0.5]\n");
         assert!(e.contains("dfac.ml1_linear_eigenvalues"), "{e}");
+    }
+
+    #[test]
+    fn acquisition_keys_are_validated_with_the_key() {
+        let e = err("[dfac.acquisition]\nml2_eigenvalues = [0.99, 0.99, 1.5, 0.99, 0.99]\n");
+        assert!(
+            e.contains("dfac.acquisition.ml2_eigenvalues") && e.contains("1.5"),
+            "{e}"
+        );
+        let e = err("[dfac.acquisition]\nattitude_eigenvalues = [0.99, -1.0]\n");
+        assert!(e.contains("dfac.acquisition.attitude_eigenvalues"), "{e}");
+        let e = err("[dfac.acquisition]\nseed_s = -3.0\n");
+        assert!(
+            e.contains("dfac.acquisition.seed_s") && e.contains("-3"),
+            "{e}"
+        );
+        let e = err("[dfac.acquisition]\nhandover_s = 1e9\n");
+        assert!(
+            e.contains("dfac.acquisition.handover_s") && e.contains("86400"),
+            "{e}"
+        );
+        let e = err("[dfac.acquisition]\nseed_s = 3000.0\nhandover_s = 2000.0\n");
+        assert!(
+            e.contains("dfac.acquisition.seed_s") && e.contains("< handover_s"),
+            "{e}"
+        );
+        let e = err("[dfac.acquisition]\nbias_window_s = 0.0\n");
+        assert!(e.contains("dfac.acquisition.bias_window_s"), "{e}");
+        let e = err("[dfac.acquisition]\nswitch = 1\n");
+        assert!(
+            e.contains("dfac.acquisition") && e.contains("switch"),
+            "{e}"
+        );
+        // Off is a valid choice whatever the sets.
+        let s = Scenario::load(
+            Some(("[dfac.acquisition]\nenabled = false\n", "user.toml")),
+            &Overrides::default(),
+        )
+        .unwrap();
+        assert!(s.dfac_config().unwrap().acquisition.is_none());
     }
 
     #[test]

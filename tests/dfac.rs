@@ -465,7 +465,7 @@ mod garbage {
                 let c = d.step(s);
                 prop_assert!(c.ita_thrust.is_finite() && c.ita_thrust >= n.ita_range[0] && c.ita_thrust <= n.ita_range[1]);
                 prop_assert!(c.mta_thrust.iter().all(|u| u.is_finite() && *u >= 0.0 && *u <= n.mta_max));
-                prop_assert!(c.mode == mode::DFAC || c.mode == mode::SAFE);
+                prop_assert!(c.mode == mode::DFAC || c.mode == mode::ACQUISITION || c.mode == mode::SAFE);
             }
         }
     }

@@ -48,6 +48,9 @@ pub mod mode {
     pub const DFAC: u32 = 1;
     /// Safe mode: ITA at its last good value, MTAs zero.
     pub const SAFE: u32 = 2;
+    /// Closed loop with the attitude loops on their fast acquisition gains, or handing over
+    /// from them to the fine-pointing gains (drag-free as in [`DFAC`]).
+    pub const ACQUISITION: u32 = 3;
 }
 
 /// What the controller commands for `[t_i, t_{i+1})` (paper eq. 8, 25).

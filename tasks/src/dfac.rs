@@ -10,8 +10,9 @@
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
+use crate::acquisition::{Acquisition, AcquisitionError, AcquisitionSets, Phase};
 use crate::allocation::{AllocationError, Allocator, Demand};
-use crate::gains::{EigenvalueSets, GainError, Gains};
+use crate::gains::{AttitudeGains, EigenvalueSets, GainError, Gains};
 use crate::ml1::Ml1Axis;
 use crate::ml2::Ml2Axis;
 use crate::ml3::{lorf, Ml3};
@@ -43,6 +44,11 @@ pub mod health {
     pub const STU_SWITCHED: u32 = 1 << 10;
     /// The ITA command was slew-rate limited.
     pub const ITA_SLEW_LIMITED: u32 = 1 << 11;
+    /// Acquisition: the attitude loops are on their fast sets (the frame's mode is
+    /// `ACQUISITION` from frame 0 to the handover to fine pointing).
+    pub const ACQUISITION: u32 = 1 << 12;
+    /// Acquisition: the fine ML2 runs beside the fast loops, seeded with their bias estimate.
+    pub const FINE_SHADOW: u32 = 1 << 13;
 }
 
 /// Nominal spacecraft and actuator data the flight software is built with.
@@ -71,8 +77,11 @@ pub struct Nominal {
 /// Everything needed to build the DFAC.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DfacConfig {
-    /// Eigenvalue sets of every loop.
+    /// Eigenvalue sets of every loop (the ML2 and attitude sets are those of fine pointing).
     pub eigenvalues: EigenvalueSets,
+    /// Start-up on fast attitude loops and the handover to fine pointing (`None`: the fine
+    /// sets from the start).
+    pub acquisition: Option<AcquisitionSets>,
     /// Nominal data.
     pub nominal: Nominal,
 }
@@ -87,6 +96,9 @@ pub enum DfacError {
     /// The MTA geometry is unusable.
     #[error(transparent)]
     Allocation(#[from] AllocationError),
+    /// The acquisition schedule is refused.
+    #[error(transparent)]
+    Acquisition(#[from] AcquisitionError),
     /// A nominal parameter is not finite and positive.
     #[error("dfac nominal parameter {name} = {value} must be finite and > 0")]
     Nominal {
@@ -119,6 +131,9 @@ pub struct Counters {
     pub mta_force_dropped: u32,
     /// Frames with torque scaled.
     pub mta_torque_scaled: u32,
+    /// Frames in acquisition mode (fast attitude loops or handover), from frame 0.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub acquisition: u32,
 }
 
 // Plausibility limits of the measurements (far outside anything the plant produces).
@@ -140,6 +155,10 @@ pub struct Dfac {
     ml1_lin: [Ml1Axis; 3],
     ml1_ang: [Ml1Axis; 3],
     ml2: Option<[Ml2Axis; 3]>,
+    /// Start-up on fast attitude loops (`None`: fine pointing from the start).
+    acquisition: Option<Acquisition>,
+    /// Attitude-law gains in force.
+    attitude: AttitudeGains,
     ml3: Ml3,
     ita_last: Option<f64>,
     /// Last command, returned as-is if ever a non-finite value appears (it cannot: defence).
@@ -176,6 +195,13 @@ impl Dfac {
         positive("ita_slew", n.ita_slew)?;
         let gains = Gains::new(&cfg.eigenvalues, n.t, n.gps_period)?;
         let alloc = Allocator::new(n.b_mta, n.mta_max)?;
+        let acquisition = match &cfg.acquisition {
+            Some(a) => Some(Acquisition::new(a, gains.ml2, n.t)?),
+            None => None,
+        };
+        let attitude = acquisition
+            .as_ref()
+            .map_or(gains.attitude, |a| a.attitude_gains());
         Ok(Self {
             nominal: n,
             gains,
@@ -183,6 +209,8 @@ impl Dfac {
             ml1_lin: [Ml1Axis::new(gains.ml1_linear); 3],
             ml1_ang: [Ml1Axis::new(gains.ml1_angular); 3],
             ml2: None,
+            acquisition,
+            attitude,
             ml3: Ml3::new(gains.ml3, n.t, n.gps_period),
             ita_last: None,
             last_good: CommandFrame::default(),
@@ -200,6 +228,18 @@ impl Dfac {
     /// Hygiene and saturation counters.
     pub fn counters(&self) -> &Counters {
         &self.counters
+    }
+
+    /// The acquisition (`None` if the scenario starts on the fine sets).
+    pub fn acquisition(&self) -> Option<&Acquisition> {
+        self.acquisition.as_ref()
+    }
+
+    /// Still acquiring (fast attitude loops in control)?
+    fn acquiring(&self) -> bool {
+        self.acquisition
+            .as_ref()
+            .is_some_and(|a| a.phase() != Phase::Fine)
     }
 
     /// The orbit estimator (for tests and telemetry).
@@ -368,9 +408,18 @@ impl Dfac {
             });
             if self.ml2.is_none() {
                 if let Some(q0) = y_q {
-                    self.ml2 = Some(core::array::from_fn(|c| {
-                        Ml2Axis::new(self.gains.ml2, t, q0[c])
-                    }));
+                    let g = self
+                        .acquisition
+                        .as_ref()
+                        .map_or(self.gains.ml2, |a| a.ml2_gains());
+                    self.ml2 = Some(core::array::from_fn(|c| Ml2Axis::new(g, t, q0[c])));
+                }
+            } else if let Some(acq) = self.acquisition.as_mut() {
+                // The fixed acquisition timeline from ML2's start: at the handover the shadow
+                // fine ML2, converged, replaces the fast one (see `acquisition`).
+                if let Some(fine) = acq.next_frame() {
+                    self.ml2 = Some(fine);
+                    self.attitude = self.gains.attitude;
                 }
             }
             if let Some(ml2) = self.ml2.as_mut() {
@@ -379,14 +428,18 @@ impl Dfac {
                 // own pitch acceleration on a slightly eccentric orbit.
                 let (rx, rz) = (ml2[0].rate(), ml2[2].rate());
                 kin = [-w_o * rz, -w_o_dot, w_o * rx];
-                let k = self.gains.attitude;
+                let k = self.attitude;
+                let mut d_q = [0.0; 3];
                 for c in 0..3 {
                     // eq. 26 with the drift state of d_q (its white part w0 carries the raw
                     // star-tracker noise, which would reach the MBW through C_q), and the known
                     // inputs cancelled like the estimated disturbance.
-                    ml2[c].measure(y_q.map(|y| y[c]));
+                    d_q[c] = ml2[c].measure(y_q.map(|y| y[c]));
                     c_q[c] =
                         -k.k1 * ml2[c].attitude() - k.k2 * ml2[c].rate() - ml2[c].drift() - kin[c];
+                }
+                if let Some(acq) = self.acquisition.as_mut() {
+                    acq.measured(ml2, d_q, y_q);
                 }
             }
         } else {
@@ -438,17 +491,31 @@ impl Dfac {
             // The attitude chain is driven by the commanded attitude acceleration actually
             // delivered (what drag-free cancels, d_ang, is not attitude acceleration), plus the
             // known inputs computed above.
+            let u: [f64; 3] = core::array::from_fn(|c| applied_ang[c] + d_ang[c]);
             for c in 0..3 {
-                ml2[c].update(applied_ang[c] + d_ang[c], kin[c]);
+                ml2[c].update(u[c], kin[c]);
+            }
+            if let Some(acq) = self.acquisition.as_mut() {
+                acq.update(u, kin);
             }
         }
 
+        let mode = if self.acquiring() {
+            health |= health::ACQUISITION;
+            if self.acquisition.as_ref().map(|a| a.phase()) == Some(Phase::Shadow) {
+                health |= health::FINE_SHADOW;
+            }
+            self.counters.acquisition = self.counters.acquisition.saturating_add(1);
+            mode::ACQUISITION
+        } else {
+            mode::DFAC
+        };
         let cmd = CommandFrame {
             frame: s.frame,
             time: s.time,
             ita_thrust: u_t,
             mta_thrust: a.thrust,
-            mode: mode::DFAC,
+            mode,
             health,
         };
         let finite = cmd.ita_thrust.is_finite() && cmd.mta_thrust.iter().all(|x| x.is_finite());

@@ -22,6 +22,10 @@ pub enum Loop {
     Ml3,
     /// Attitude control law (eq. 26).
     Attitude,
+    /// ML2 during acquisition (or a handover stage between it and [`Loop::Ml2`]).
+    AcquisitionMl2,
+    /// Attitude law during acquisition (or a handover stage).
+    AcquisitionAttitude,
 }
 
 impl Loop {
@@ -33,6 +37,8 @@ impl Loop {
             Loop::Ml2 => "dfac.ml2_eigenvalues",
             Loop::Ml3 => "dfac.ml3_eigenvalues",
             Loop::Attitude => "dfac.attitude_eigenvalues",
+            Loop::AcquisitionMl2 => "dfac.acquisition.ml2_eigenvalues",
+            Loop::AcquisitionAttitude => "dfac.acquisition.attitude_eigenvalues",
         }
     }
 }
@@ -366,6 +372,22 @@ fn stable(which: Loop, modulus: f64) -> Result<f64, GainError> {
     } else {
         Err(GainError::Unstable { which, modulus })
     }
+}
+
+/// ML2 gains of a set, refused unless the set is valid and the error loop stable.
+pub fn ml2_checked(which: Loop, e: &[f64; 5], t: f64) -> Result<Ml2Gains, GainError> {
+    check(which, e)?;
+    let g = Ml2Gains::from_eigenvalues(e, t);
+    stable(which, spectral_radius!(g.closed_loop(t)))?;
+    Ok(g)
+}
+
+/// Attitude-law gains of a set, refused unless the set is valid and the loop stable.
+pub fn attitude_checked(which: Loop, e: &[f64; 2], t: f64) -> Result<AttitudeGains, GainError> {
+    check(which, e)?;
+    let g = AttitudeGains::from_eigenvalues(e, t);
+    stable(which, spectral_radius!(g.closed_loop(t)))?;
+    Ok(g)
 }
 
 impl Gains {

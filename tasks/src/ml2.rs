@@ -39,6 +39,16 @@ impl Ml2Axis {
         }
     }
 
+    /// Axis at attitude `q0`, rate `r0` and drift `d0` with x2 = eta = 0 (the fine ML2 seeded
+    /// from the acquisition's estimates, see [`crate::acquisition`]).
+    pub const fn seeded(gains: Ml2Gains, t: f64, q0: f64, r0: f64, d0: f64) -> Self {
+        Self {
+            r: r0,
+            x1: d0,
+            ..Self::new(gains, t, q0)
+        }
+    }
+
     /// Predicted attitude q_hat(i).
     pub fn attitude(&self) -> f64 {
         self.q
