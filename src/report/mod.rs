@@ -6,6 +6,7 @@
 //! is `report.welch_nperseg` samples, or the largest power of two that fits a shorter run; the
 //! settings used are recorded in `summary.json`.
 
+pub mod acquisition;
 pub mod psd;
 pub mod svg;
 pub mod table1;
@@ -98,6 +99,8 @@ pub struct Summary {
     pub table1_failures: usize,
     /// DFAC hygiene and saturation counters (closed loop).
     pub dfac_counters: Option<DfacCounters>,
+    /// Start-up: excursion during acquisition and time to steady state (closed loop).
+    pub acquisition: Option<acquisition::AcquisitionStats>,
     /// The plant's view of the link in a wall-clock PIL run.
     pub pil_link: Option<crate::pil::PlantLink>,
     /// Files written.
@@ -410,6 +413,7 @@ fn analyse(
         table1_failures: failures,
         table1: table,
         dfac_counters: run.counters,
+        acquisition: (mode != "open_loop").then(|| start_up(scn, run)),
         pil_link: run.link.clone(),
         files: figs.files,
     };
@@ -424,6 +428,24 @@ fn analyse(
     )
     .context("writing timing.json")?;
     Ok(summary)
+}
+
+/// The start-up figures: the acquisition's length from the DFAC's counter (or, for a PIL
+/// plant that has none, the scenario's handover time).
+fn start_up(scn: &Scenario, run: &RunOutcome) -> acquisition::AcquisitionStats {
+    let a = &scn.dfac.acquisition;
+    let acquisition_s = match &run.counters {
+        Some(c) => (c.acquisition > 0).then(|| f64::from(c.acquisition) * dfac_ipc::FRAME_PERIOD_S),
+        None => a.enabled.then_some(a.handover_s),
+    };
+    let c = &run.columns;
+    acquisition::analyse(
+        &c.q,
+        &c.delta_omega,
+        dfac_ipc::FRAME_PERIOD_S,
+        acquisition_s,
+        scn.report.transient_s,
+    )
 }
 
 /// `report.md`: the run, the drag, TABLE 1 and the figures.
@@ -467,6 +489,9 @@ pub fn markdown(s: &Summary) -> String {
             s.table1_failures,
             s.table1.len()
         );
+    }
+    if let Some(a) = &s.acquisition {
+        let _ = writeln!(m, "{}.\n", a.line());
     }
     if let Some(c) = &s.dfac_counters {
         let _ = writeln!(
@@ -561,6 +586,9 @@ pub fn terminal_table(s: &Summary) -> String {
             .fold(f64::INFINITY, f64::min);
         let _ = writeln!(row, " {:>10.1}", rms);
         m.push_str(&row);
+    }
+    if let Some(a) = &s.acquisition {
+        let _ = writeln!(m, "  {}", a.line());
     }
     m
 }
