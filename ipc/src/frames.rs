@@ -48,8 +48,8 @@ pub mod mode {
     pub const DFAC: u32 = 1;
     /// Safe mode: ITA at its last good value, MTAs zero.
     pub const SAFE: u32 = 2;
-    /// Closed loop with the attitude loops on their fast acquisition gains, or handing over
-    /// from them to the fine-pointing gains (drag-free as in [`DFAC`]).
+    /// Closed loop with the attitude loops on their fast start-up (acquisition) gains, until
+    /// the handover to fine pointing ([`DFAC`]); drag-free as in [`DFAC`].
     pub const ACQUISITION: u32 = 3;
 }
 

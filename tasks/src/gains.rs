@@ -22,9 +22,9 @@ pub enum Loop {
     Ml3,
     /// Attitude control law (eq. 26).
     Attitude,
-    /// ML2 during acquisition (or a handover stage between it and [`Loop::Ml2`]).
+    /// ML2 during acquisition.
     AcquisitionMl2,
-    /// Attitude law during acquisition (or a handover stage).
+    /// Attitude law during acquisition.
     AcquisitionAttitude,
 }
 

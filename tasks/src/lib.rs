@@ -7,7 +7,7 @@
 //! - [`gains`]: gains from eigenvalue sets, with closed-loop eigenvalue checks (section V.C);
 //! - [`ml1`]: static noise estimators of the gradiometer axes (eq. 27-30);
 //! - [`ml2`]: first-order dynamic attitude measurement law (eq. 31-33);
-//! - [`acquisition`]: fast start-up attitude loops and their staged handover to fine pointing;
+//! - [`acquisition`]: fast start-up attitude loops, handover to fine pointing;
 //! - [`ml3`]: orbit estimator and LORF reference generator (eq. 2, 4, 17, 22);
 //! - [`allocation`]: least-thrust MTA allocation with explicit saturation (eq. 25);
 //! - [`dfac`]: the whole frame, with input hygiene and the command laws (eq. 24-26);
