@@ -121,7 +121,8 @@ impl Acquisition {
         }
         let frames = |s: f64| libm::round(s / t) as u64;
         let seed = frames(a.seed_s);
-        let handover = frames(a.handover_s).max(seed + 1);
+        // Saturating: a degenerate (tiny) frame period must not overflow.
+        let handover = frames(a.handover_s).max(seed.saturating_add(1));
         let window_start = seed.saturating_sub(frames(a.bias_window_s).max(1));
         Ok(Self {
             ml2: ml2_checked(Loop::AcquisitionMl2, &a.ml2, t)?,

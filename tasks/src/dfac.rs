@@ -131,7 +131,7 @@ pub struct Counters {
     pub mta_force_dropped: u32,
     /// Frames with torque scaled.
     pub mta_torque_scaled: u32,
-    /// Frames in acquisition mode (fast attitude loops or handover), from frame 0.
+    /// Frames in acquisition mode (fast attitude loops in control), from frame 0.
     #[cfg_attr(feature = "serde", serde(default))]
     pub acquisition: u32,
 }
