@@ -954,7 +954,7 @@ mod acquisition {
 
     #[test]
     fn excursion_below_10_mrad_and_handover_at_the_scheduled_time() {
-        for solar in [SolarPreset::Mean, SolarPreset::Worst] {
+        for solar in [SolarPreset::Mean, SolarPreset::High, SolarPreset::Extreme] {
             for seed in 1..=5 {
                 let (during, after, h, bias, grad_err) = start_up(seed, solar);
                 // The requirement: below 10 mrad on every axis from frame 0 (measured ~1.5 mrad at
