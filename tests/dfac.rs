@@ -683,7 +683,12 @@ mod f0_rms {
     #[test]
     fn f0_rms_matches_a_time_domain_low_pass_in_every_cell() {
         // 6 h, mean solar activity: the 1 h transient out, 5 h = 180000 samples = 3.35 orbits.
-        let (out, s) = super::closed_loop::run_for(6.0, SolarPreset::Mean, "", "f0-rms");
+        let (out, s) = super::closed_loop::run_for(
+            6.0,
+            SolarPreset::Mean,
+            "[report]\ntransient_s = 3600.0\n",
+            "f0-rms",
+        );
         let skip = 36_000;
         assert_eq!(s.welch.samples, 180_000);
         assert_eq!(s.f0_rms.samples, 180_000);
