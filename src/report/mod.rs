@@ -671,7 +671,11 @@ pub fn terminal_table(s: &Summary) -> String {
             .filter_map(|c| c.rms)
             .map(|(r, b, _)| 20.0 * (b / r).log10())
             .fold(f64::INFINITY, f64::min);
-        let _ = writeln!(row, " {:>10.1}", rms);
+        if rms.is_finite() {
+            let _ = writeln!(row, " {:>10.1}", rms);
+        } else {
+            let _ = writeln!(row, " {:>10}", "NA");
+        }
         m.push_str(&row);
     }
     if let Some(a) = &s.acquisition {
