@@ -178,6 +178,19 @@ pub struct Overrides {
     pub solar: Option<SolarPreset>,
 }
 
+/// A closed range check that names the key.
+fn range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ScenarioError::Range {
+            key: key.to_string(),
+            value: v.to_string(),
+            expected: format!("must be in [{lo}, {hi}]"),
+        })
+    }
+}
+
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
@@ -241,17 +254,6 @@ impl Scenario {
 
     /// Check ranges; the error names the key.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let range = |key: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(ScenarioError::Range {
-                    key: key.to_string(),
-                    value: v.to_string(),
-                    expected: format!("must be in [{lo}, {hi}]"),
-                })
-            }
-        };
         // At least one frame, at most 30 days.
         range(
             "run.duration_s",
@@ -314,17 +316,8 @@ impl Scenario {
         let p = &self.plant;
         let d = &self.dfac;
         let nom = &d.nominal;
-        let range = |key: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(ScenarioError::Range {
-                    key: format!("dfac.nominal.{key}"),
-                    value: v.to_string(),
-                    expected: format!("must be in [{lo}, {hi}]"),
-                })
-            }
-        };
+        let range =
+            |key: &str, v: f64, lo: f64, hi: f64| range(&format!("dfac.nominal.{key}"), v, lo, hi);
         range("mass_kg", nom.mass_kg, 1.0, 1e5)?;
         for (k, v) in nom.inertia_kgm2.iter().enumerate() {
             range(&format!("inertia_kgm2[{k}]"), *v, 1e-3, 1e6)?;
