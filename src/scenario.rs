@@ -496,6 +496,36 @@ mod tests {
     }
 
     #[test]
+    fn nominal_keys_are_range_checked_with_the_key() {
+        let e = err("[dfac.nominal]\nmass_kg = 0.0\n");
+        assert!(
+            e.contains("dfac.nominal.mass_kg") && e.contains("[1, 100000]"),
+            "{e}"
+        );
+        let e =
+            err("[dfac.nominal]\nmta_scale_factors = [1.0, 1.0, 1.0, 2.0, 1.0, 1.0, 1.0, 1.0]\n");
+        assert!(
+            e.contains("dfac.nominal.mta_scale_factors[3]") && e.contains('2'),
+            "{e}"
+        );
+        let e = err("[plant.mta]\nmisalignment_deg = 45.0\n");
+        assert!(
+            e.contains("plant.mta.misalignment_deg") && e.contains("45"),
+            "{e}"
+        );
+        let e = err("[plant.gradiometer]\nreadout_time_constant_s = -0.1\n");
+        assert!(
+            e.contains("plant.gradiometer.readout_time_constant_s"),
+            "{e}"
+        );
+        // The ideal-knowledge scenario shipped beside the default loads.
+        let text = include_str!("../scenarios/ideal-knowledge.toml");
+        let s =
+            Scenario::load(Some((text, "ideal-knowledge.toml")), &Overrides::default()).unwrap();
+        assert_eq!(s.plant.spacecraft.mass_kg, s.dfac.nominal.mass_kg);
+    }
+
+    #[test]
     fn explicit_activity_overrides_the_preset_and_is_range_checked() {
         let s = Scenario::load(
             Some((
