@@ -268,6 +268,21 @@ impl Scenario {
             30.0 * 86_400.0,
         )?;
         range("report.welch_overlap", self.report.welch_overlap, 0.0, 0.9)?;
+        // The report needs 16 samples after the transient, which is at most half the run.
+        range(
+            "run.duration_s",
+            self.run.duration_s,
+            32.0 * dfac_ipc::FRAME_PERIOD_S,
+            30.0 * 86_400.0,
+        )?;
+        // The resolved scenario is written as TOML, whose integers are i64.
+        if self.run.seed > i64::MAX as u64 {
+            return Err(ScenarioError::Range {
+                key: "run.seed".into(),
+                value: self.run.seed.to_string(),
+                expected: format!("must be in [0, {}]", i64::MAX),
+            });
+        }
         for (key, n) in [
             ("report.welch_nperseg", self.report.welch_nperseg),
             ("report.f0_welch_nperseg", self.report.f0_welch_nperseg),
@@ -513,6 +528,40 @@ mod tests {
             e.contains("plant.mta.misalignment_deg") && e.contains("45"),
             "{e}"
         );
+        // Accepted once, then a panic or a failure naming no key (issue 13's probes).
+        let e = err("[plant.ita]\nthrust_range_mn = [5.001, 5.002]\n");
+        assert!(
+            e.contains("plant.ita.thrust_range_mn") && e.contains("resolution step"),
+            "{e}"
+        );
+        let e = err("[plant.gps]\noutage_s = [nan, inf]\n");
+        assert!(
+            e.contains("plant.gps.outage_s[0]") && e.contains("NaN"),
+            "{e}"
+        );
+        let e = Scenario::load(
+            None,
+            &Overrides {
+                seed: Some(u64::MAX),
+                ..Default::default()
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("run.seed") && e.contains("18446744073709551615"),
+            "{e}"
+        );
+        let e = Scenario::load(
+            None,
+            &Overrides {
+                duration_s: Some(1.5),
+                ..Default::default()
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("run.duration_s") && e.contains("1.5"), "{e}");
         let e = err("[plant.gradiometer]\nreadout_time_constant_s = -0.1\n");
         assert!(
             e.contains("plant.gradiometer.readout_time_constant_s"),

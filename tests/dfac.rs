@@ -283,6 +283,25 @@ mod cli {
     }
 
     #[test]
+    fn inputs_the_run_cannot_use_are_refused_up_front_with_exit_2() {
+        // Each was accepted once and then panicked (exit 101) or failed late (exit 3).
+        for (args, key) in [
+            (&["--duration", "0.1"][..], "run.duration_s"),
+            (&["--seed", "18446744073709551615"][..], "run.seed"),
+            (&["--solar", "worst"][..], "extreme"),
+        ] {
+            let dir = temp_dir("refused");
+            let mut a = vec!["run", "--quiet", "--out", dir.to_str().unwrap()];
+            a.extend_from_slice(args);
+            let o = dfac(&a);
+            assert_eq!(o.status.code(), Some(2), "{args:?}");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(err.contains(key), "{args:?}: {err}");
+            std::fs::remove_dir_all(dir).ok();
+        }
+    }
+
+    #[test]
     fn print_default_is_the_embedded_file() {
         let o = dfac(&["scenario", "--print-default"]);
         assert!(o.status.success());

@@ -486,6 +486,21 @@ impl PlantConfig {
             1000.0,
         )?;
         range("plant.ita.resolution_un", t.resolution_un, 0.0, 1000.0)?;
+        // The thruster quantises its command to resolution steps inside the range: the range
+        // must hold at least one step.
+        if t.resolution_un > 0.0 {
+            let [lo, hi] = t.thrust_range_mn.map(|x| x * 1e3 / t.resolution_un);
+            if hi.floor() < lo.ceil() {
+                return Err(SimError::config(
+                    "plant.ita.thrust_range_mn",
+                    format!("{:?}", t.thrust_range_mn),
+                    format!(
+                        "must hold at least one resolution step of plant.ita.resolution_un = {} uN",
+                        t.resolution_un
+                    ),
+                ));
+            }
+        }
         positive("plant.ita.slew_mn_s", t.slew_mn_s)?;
         range("plant.ita.noise_un_rthz", t.noise_un_rthz, 0.0, 1000.0)?;
         range("plant.ita.misalignment_deg", t.misalignment_deg, 0.0, 10.0)?;
@@ -541,6 +556,9 @@ impl PlantConfig {
                 p.latency_s,
                 format!("must be shorter than plant.gps.period_s = {}", p.period_s),
             ));
+        }
+        for (k, v) in p.outage_s.iter().enumerate() {
+            range(&format!("plant.gps.outage_s[{k}]"), *v, 0.0, 1e9)?;
         }
         range("plant.gps.position_sigma_m", p.position_sigma_m, 0.0, 1e4)?;
         range(

@@ -206,6 +206,16 @@ impl Dfac {
             });
         }
         positive("ita_slew", n.ita_slew)?;
+        // ita_command quantises inside the range: it must hold a resolution step.
+        if n.ita_resolution > 0.0 {
+            let r = n.ita_resolution;
+            if libm::floor(n.ita_range[1] / r) < libm::ceil(n.ita_range[0] / r) {
+                return Err(DfacError::Nominal {
+                    name: "ita_range (narrower than one resolution step)",
+                    value: n.ita_range[1] - n.ita_range[0],
+                });
+            }
+        }
         let gains = Gains::new(&cfg.eigenvalues, n.t, n.gps_period)?;
         let alloc = Allocator::new(n.b_mta, n.mta_max)?;
         let acquisition = match &cfg.acquisition {
