@@ -392,7 +392,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     anyhow::anyhow!("first difference at frame {frame}: {what}"),
                 ));
             }
-            println!("  commands bit-identical to the recorded ones");
             if let Some((offset, what)) = r.defect {
                 return Err(Failure(
                     2,
@@ -403,6 +402,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     ),
                 ));
             }
+            println!("  commands bit-identical to the recorded ones");
             Ok(())
         }
         Command::Controller {

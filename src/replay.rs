@@ -5,12 +5,16 @@
 //! any. A wall-clock run's records also say how each frame was answered ([`Kind`]): on the
 //! sensor frame received, on a predicted frame (none arrived in time), or in safe mode.
 //!
-//! Format (little-endian): magic `DFACLOG1`, u32 version (2), u32 sensor-frame size, u32
+//! Format (little-endian): magic `DFACLOG1`, u32 version (3), u32 sensor-frame size, u32
 //! command-frame size, u32 fingerprint length + the frame fingerprint (`dfac_ipc::
-//! FRAMES_FINGERPRINT`), u32 scenario length + the resolved scenario TOML; then one record per
-//! frame: u64 kind, sensor frame bytes, command frame bytes, FNV-1a 64 of the three. A
-//! corrupted or truncated log is reported with the byte offset of the first bad record; the
-//! records before it are still replayed.
+//! FRAMES_FINGERPRINT`), u32 scenario length + the resolved scenario TOML, u64 FNV-1a 64 of
+//! all the header bytes before it; then one record per frame: u64 kind, sensor frame bytes,
+//! command frame bytes, FNV-1a 64 of the three; last, an end record (kind 3, the sensor
+//! frame's `frame` = the number of records before it) written when the recording finishes.
+//! A corrupted header is refused; a corrupted record, a truncated log (at a record boundary
+//! too: the end record is missing) or bytes after the end record are reported with the byte
+//! offset, and the records before it are still replayed. Lengths read from the file are
+//! bounded before anything is allocated for them.
 
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
@@ -21,7 +25,12 @@ use anyhow::Context;
 use dfac_ipc::{AsBytes, CommandFrame, SensorFrame, FRAMES_FINGERPRINT};
 
 const MAGIC: &[u8; 8] = b"DFACLOG1";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
+/// Kind of the end record.
+const END: u64 = 3;
+/// Longest frame fingerprint and scenario a header may declare, bytes.
+const MAX_FINGERPRINT: usize = 1024;
+const MAX_SCENARIO: usize = 1 << 20;
 const S: usize = core::mem::size_of::<SensorFrame>();
 const C: usize = core::mem::size_of::<CommandFrame>();
 /// Bytes per record: kind, sensor frame, command frame, checksum.
@@ -76,6 +85,7 @@ fn fnv(parts: &[&[u8]]) -> u64 {
 /// A log being written.
 pub struct Recorder {
     out: BufWriter<File>,
+    records: u64,
 }
 
 impl Recorder {
@@ -85,15 +95,23 @@ impl Recorder {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
         let f = File::create(path).with_context(|| format!("creating log {}", path.display()))?;
-        let mut out = BufWriter::with_capacity(1 << 20, f);
-        out.write_all(MAGIC)?;
+        anyhow::ensure!(
+            scenario_toml.len() <= MAX_SCENARIO,
+            "the scenario ({} bytes) is longer than a log holds ({MAX_SCENARIO})",
+            scenario_toml.len()
+        );
+        let mut header = MAGIC.to_vec();
         for v in [VERSION, S as u32, C as u32, FRAMES_FINGERPRINT.len() as u32] {
-            out.write_all(&v.to_le_bytes())?;
+            header.extend(v.to_le_bytes());
         }
-        out.write_all(FRAMES_FINGERPRINT.as_bytes())?;
-        out.write_all(&(scenario_toml.len() as u32).to_le_bytes())?;
-        out.write_all(scenario_toml.as_bytes())?;
-        Ok(Self { out })
+        header.extend(FRAMES_FINGERPRINT.as_bytes());
+        header.extend((scenario_toml.len() as u32).to_le_bytes());
+        header.extend(scenario_toml.as_bytes());
+        let sum = fnv(&[&header]);
+        header.extend(sum.to_le_bytes());
+        let mut out = BufWriter::with_capacity(1 << 20, f);
+        out.write_all(&header)?;
+        Ok(Self { out, records: 0 })
     }
 
     /// Append one frame answered on the sensor frame received.
@@ -107,8 +125,14 @@ impl Recorder {
 
     /// Append one record.
     pub fn write(&mut self, r: &Record) -> anyhow::Result<()> {
-        let kind = (r.kind as u64).to_le_bytes();
-        let (s, c) = (r.sensors.as_bytes(), r.command.as_bytes());
+        self.raw(r.kind as u64, &r.sensors, &r.command)?;
+        self.records += 1;
+        Ok(())
+    }
+
+    fn raw(&mut self, kind: u64, s: &SensorFrame, c: &CommandFrame) -> anyhow::Result<()> {
+        let kind = kind.to_le_bytes();
+        let (s, c) = (s.as_bytes(), c.as_bytes());
         self.out.write_all(&kind)?;
         self.out.write_all(s)?;
         self.out.write_all(c)?;
@@ -116,8 +140,14 @@ impl Recorder {
         Ok(())
     }
 
-    /// Flush to disk.
+    /// Write the end record (the record count) and flush to disk. A log without it (the
+    /// recorder never finished) reads as truncated.
     pub fn finish(mut self) -> anyhow::Result<()> {
+        let end = SensorFrame {
+            frame: self.records,
+            ..SensorFrame::default()
+        };
+        self.raw(END, &end, &CommandFrame::default())?;
         self.out.flush().context("flushing the log")
     }
 }
@@ -134,12 +164,21 @@ pub struct Log {
 
 /// Read a log; a bad header is an error naming its offset, a bad record ends the valid part.
 pub fn read(path: &Path) -> anyhow::Result<Log> {
-    let mut bytes = Vec::new();
-    File::open(path)
-        .and_then(|mut f| f.read_to_end(&mut bytes))
-        .with_context(|| format!("reading log {}", path.display()))?;
     let bad =
         |off: usize, what: &str| anyhow::anyhow!("{}: byte offset {off}: {what}", path.display());
+    let mut f = File::open(path).with_context(|| format!("reading log {}", path.display()))?;
+    // The magic first, so an endless or unrelated file (a device, /dev/zero) is refused after
+    // 8 bytes; then at most the longest header and a 30-day run of records.
+    let mut bytes = vec![0u8; 8];
+    f.read_exact(&mut bytes)
+        .map_err(|_| bad(0, "truncated header (magic)"))?;
+    if bytes != MAGIC {
+        return Err(bad(0, "not a dfac log (magic)"));
+    }
+    let max = 64 + MAX_FINGERPRINT + MAX_SCENARIO + (30 * 864_000 + 2) * RECORD;
+    f.take(max as u64)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("reading log {}", path.display()))?;
     let mut off = 0usize;
     let take = |n: usize, what: &str, off: &mut usize| -> anyhow::Result<&[u8]> {
         let end = off
@@ -150,9 +189,7 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
         *off = end;
         Ok(s)
     };
-    if take(8, "magic", &mut off)? != MAGIC {
-        return Err(bad(0, "not a dfac log (magic)"));
-    }
+    take(8, "magic", &mut off)?;
     let u32_at = |what: &str, off: &mut usize| -> anyhow::Result<u32> {
         Ok(u32::from_le_bytes(
             take(4, what, off)?.try_into().expect("4 bytes"),
@@ -176,6 +213,12 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
         ));
     }
     let fp_len = u32_at("fingerprint length", &mut off)? as usize;
+    if fp_len > MAX_FINGERPRINT {
+        return Err(bad(
+            off - 4,
+            &format!("fingerprint length {fp_len} > {MAX_FINGERPRINT}"),
+        ));
+    }
     let fp_off = off;
     let fp = take(fp_len, "fingerprint", &mut off)?.to_vec();
     if fp != FRAMES_FINGERPRINT.as_bytes() {
@@ -188,12 +231,33 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
         ));
     }
     let sc_len = u32_at("scenario length", &mut off)? as usize;
+    if sc_len > MAX_SCENARIO {
+        return Err(bad(
+            off - 4,
+            &format!("scenario length {sc_len} > {MAX_SCENARIO}"),
+        ));
+    }
     let sc_off = off;
-    let scenario = String::from_utf8(take(sc_len, "scenario", &mut off)?.to_vec())
-        .map_err(|_| bad(sc_off, "scenario is not UTF-8"))?;
+    let sc = take(sc_len, "scenario", &mut off)?;
+    let sum_off = off;
+    let sum = u64::from_le_bytes(
+        take(8, "header checksum", &mut off)?
+            .try_into()
+            .expect("8 bytes"),
+    );
+    if sum != fnv(&[&bytes[..sum_off]]) {
+        return Err(bad(sum_off, "header checksum mismatch (corrupted header)"));
+    }
+    let scenario =
+        String::from_utf8(sc.to_vec()).map_err(|_| bad(sc_off, "scenario is not UTF-8"))?;
     let mut records = Vec::with_capacity((bytes.len() - off) / RECORD);
     let mut defect = None;
+    let mut ended = false;
     while off < bytes.len() {
+        if ended {
+            defect = Some((off, "bytes after the end record".to_string()));
+            break;
+        }
         let k = records.len();
         if bytes.len() - off < RECORD {
             defect = Some((
@@ -213,6 +277,19 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
             break;
         }
         let kind_value = u64::from_le_bytes(kind.try_into().expect("8 bytes"));
+        if kind_value == END {
+            let count = SensorFrame::from_bytes(s).expect("sensor-frame size").frame;
+            if count != k as u64 {
+                defect = Some((
+                    off,
+                    format!("end record counts {count} records, the log holds {k}"),
+                ));
+                break;
+            }
+            ended = true;
+            off += RECORD;
+            continue;
+        }
         let Some(kind) = Kind::from_u64(kind_value) else {
             defect = Some((off, format!("record {k}: unknown kind {kind_value}")));
             break;
@@ -223,6 +300,15 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
             command: CommandFrame::from_bytes(c).expect("command-frame size"),
         });
         off += RECORD;
+    }
+    if !ended && defect.is_none() {
+        defect = Some((
+            off,
+            format!(
+                "truncated: no end record after record {} (the recording did not finish)",
+                records.len()
+            ),
+        ));
     }
     Ok(Log {
         scenario,

@@ -1451,7 +1451,8 @@ mod replay {
         assert!(r.first_difference.is_none() && r.defect.is_none(), "{r:?}");
 
         let bytes = std::fs::read(&log).unwrap();
-        let header = bytes.len() - 1200 * RECORD;
+        // 1200 records and the end record.
+        let header = bytes.len() - 1201 * RECORD;
         // One flipped bit in record 600: the 600 records before it still replay.
         let mut bad = bytes.clone();
         bad[header + 600 * RECORD + 17] ^= 0x10;
@@ -1464,15 +1465,51 @@ mod replay {
             what.contains("record 600") && what.contains("checksum"),
             "{what}"
         );
-        // Truncated in the middle of the last record.
-        std::fs::write(dir.join("trunc.log"), &bytes[..bytes.len() - 100]).unwrap();
-        let r = replay(&dir.join("trunc.log")).unwrap();
-        assert_eq!(r.frames, 1199);
-        assert_eq!(r.defect.unwrap().0, header + 1199 * RECORD);
-        // A damaged header is refused outright, naming the offset.
+        // Truncated in the middle of the end record, exactly at a record boundary (no end
+        // record), and header-only: each a defect at its offset, the records before compared.
+        for (cut, frames) in [
+            (bytes.len() - 100, 1200),
+            (header + 1200 * RECORD, 1200),
+            (header + 700 * RECORD, 700),
+            (header, 0),
+        ] {
+            std::fs::write(dir.join("trunc.log"), &bytes[..cut]).unwrap();
+            let r = replay(&dir.join("trunc.log")).unwrap();
+            assert_eq!(r.frames, frames, "cut at {cut}");
+            let (off, what) = r.defect.unwrap();
+            assert_eq!(off, header + frames * RECORD, "cut at {cut}");
+            assert!(what.contains("truncated"), "{what}");
+            let o = Command::new(env!("CARGO_BIN_EXE_dfac"))
+                .arg("replay")
+                .arg(dir.join("trunc.log"))
+                .output()
+                .unwrap();
+            assert_eq!(o.status.code(), Some(2), "cut at {cut}");
+        }
+        // Bytes after the end record.
+        let mut long = bytes.clone();
+        long.extend_from_slice(&bytes[header..header + RECORD]);
+        std::fs::write(dir.join("long.log"), &long).unwrap();
+        let (off, what) = replay(&dir.join("long.log")).unwrap().defect.unwrap();
+        assert_eq!(off, bytes.len());
+        assert!(what.contains("after the end record"), "{what}");
+        // Every single-bit flip in the header is refused (the checksum covers all of it).
+        for byte in (8..header).step_by(7) {
+            let mut b = bytes.clone();
+            b[byte] ^= 1 << (byte % 8);
+            std::fs::write(dir.join("hdr.log"), &b).unwrap();
+            assert!(read(&dir.join("hdr.log")).is_err(), "flip at byte {byte}");
+        }
+        // A damaged magic is refused outright, naming the offset; so is an endless device,
+        // after its first 8 bytes.
         std::fs::write(dir.join("magic.log"), b"NOTALOG!").unwrap();
         let e = read(&dir.join("magic.log")).err().unwrap().to_string();
         assert!(e.contains("byte offset 0") && e.contains("magic"), "{e}");
+        let e = read(std::path::Path::new("/dev/zero"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("magic"), "{e}");
         std::fs::remove_dir_all(dir).ok();
     }
 
