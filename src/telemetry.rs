@@ -132,8 +132,11 @@ impl CsvWriter {
         if !t.frame.is_multiple_of(self.every) {
             return Ok(());
         }
+        // Shortest round-trip digits (`{:e}` without a precision): every value reads back to
+        // the same f64 bits, so the CSV is as exact as the frames it came from.
         let o = &mut self.out;
-        write!(o, "{},{:.1}", t.frame, t.time)?;
+        write!(o, "{},{}", t.frame, t.time)?;
+        let mta: f64 = t.mta_actual.iter().sum();
         for v in t
             .accel_lorf
             .iter()
@@ -141,17 +144,11 @@ impl CsvWriter {
             .chain(&t.delta_omega)
             .chain(&t.euler)
             .chain(&t.drag_lorf)
+            .chain([&t.density, &t.altitude, &c.ita_thrust, &t.ita_actual, &mta])
+            .chain(&s.grad_linear)
+            .chain(&s.grad_angular)
         {
-            write!(o, ",{v:.9e}")?;
-        }
-        let mta: f64 = t.mta_actual.iter().sum();
-        write!(
-            o,
-            ",{:.6e},{:.3},{:.9e},{:.9e},{:.9e}",
-            t.density, t.altitude, c.ita_thrust, t.ita_actual, mta
-        )?;
-        for v in s.grad_linear.iter().chain(&s.grad_angular) {
-            write!(o, ",{v:.9e}")?;
+            write!(o, ",{v:e}")?;
         }
         writeln!(o, ",{},{},{},{}", s.valid, s.stu_unit, c.mode, c.health)
     }
@@ -159,5 +156,65 @@ impl CsvWriter {
     /// Flush to disk.
     pub fn finish(mut self) -> std::io::Result<()> {
         self.out.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_rows_read_back_to_the_same_bits() {
+        let mut t = TruthFrame {
+            frame: 3,
+            time: 3.0 * 0.1,
+            density: 1.234_567_890_123_456_7e-10,
+            altitude: 250_123.456_789_012_3,
+            ita_actual: 0.017_123_456_789_012_34,
+            ..TruthFrame::default()
+        };
+        t.accel_lorf = [1.0 / 3.0 * 1e-8, -2.0f64.sqrt() * 1e-9, f64::MIN_POSITIVE];
+        t.euler = [1e-300, -0.0, 123.456_789_012_345_67];
+        let s = SensorFrame {
+            grad_linear: [core::f64::consts::PI * 1e-7, 5e-324, -1.0],
+            ..SensorFrame::default()
+        };
+        let c = CommandFrame {
+            ita_thrust: 0.019_992,
+            ..CommandFrame::default()
+        };
+        let path = std::env::temp_dir().join(format!("dfac-csv-{}.csv", std::process::id()));
+        let mut w = CsvWriter::create(&path, 1).unwrap();
+        w.row(&s, &c, &t).unwrap();
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let row: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+        let header: Vec<&str> = CSV_HEADER.split(',').collect();
+        assert_eq!(row.len(), header.len());
+        let col = |name: &str| -> f64 {
+            let k = header.iter().position(|h| *h == name).unwrap();
+            row[k].parse().unwrap()
+        };
+        let mta: f64 = t.mta_actual.iter().sum();
+        for (name, v) in [
+            ("time_s", t.time),
+            ("a_x_m_s2", t.accel_lorf[0]),
+            ("a_y_m_s2", t.accel_lorf[1]),
+            ("a_z_m_s2", t.accel_lorf[2]),
+            ("q_x_rad", t.euler[0]),
+            ("q_y_rad", t.euler[1]),
+            ("q_z_rad", t.euler[2]),
+            ("density_kg_m3", t.density),
+            ("altitude_m", t.altitude),
+            ("ita_cmd_n", c.ita_thrust),
+            ("ita_actual_n", t.ita_actual),
+            ("mta_actual_sum_n", mta),
+            ("grad_lin_x_m_s2", s.grad_linear[0]),
+            ("grad_lin_y_m_s2", s.grad_linear[1]),
+            ("grad_lin_z_m_s2", s.grad_linear[2]),
+        ] {
+            assert_eq!(col(name).to_bits(), v.to_bits(), "{name}: {v:e}");
+        }
     }
 }
