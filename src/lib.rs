@@ -2,6 +2,7 @@
 //! runners that wire the fine model (`dfac-sim`) to the flight software (`dfac-tasks`), and the
 //! report. The binary (`main.rs`) parses the command line and maps errors to exit codes.
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 
 pub mod monitor;
 pub mod pil;

@@ -98,7 +98,7 @@ pub struct TimingArgs {
     /// Task set.
     #[arg(long, value_enum, default_value_t = TaskSet::Dfac)]
     pub tasks: TaskSet,
-    /// Results folder (default: runs/timing-<UTC time>).
+    /// Results folder (default: `runs/timing-<UTC time>`).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Print only the results folder.

@@ -96,7 +96,7 @@ impl GradiometerAxis {
         self.bias + self.walk + self.white_sigma * self.g_white.sample() + hf
     }
 
-    /// Exact one-sided root PSD of [`Self::next`] minus its bias at frequency `f` (Hz, > 0).
+    /// Exact one-sided root PSD of [`Self::sample`] minus its bias at frequency `f` (Hz, > 0).
     pub fn root_psd(&self, f: f64, t: f64) -> f64 {
         let two_t = 2.0 * t;
         let s = 2.0 * (PI * f * t).sin();

@@ -14,6 +14,7 @@
 //! - [`open_loop`]: the plant-characterisation law.
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 
 pub mod acquisition;
 pub mod allocation;

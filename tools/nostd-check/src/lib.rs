@@ -1,0 +1,51 @@
+//! A `#![no_std]` consumer of `dfac-tasks` (see Cargo.toml): builds the DFAC from a
+//! configuration and steps it on a sensor frame, with no allocator and no std.
+#![no_std]
+#![forbid(unsafe_code)]
+
+use dfac_ipc::{CommandFrame, SensorFrame, N_MTA};
+use dfac_tasks::gains::EigenvalueSets;
+use dfac_tasks::{Dfac, DfacConfig, Nominal};
+
+/// The target's panic: stop (a flight build would reset into safe mode).
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    loop {}
+}
+
+/// A DFAC on the default scenario's fine-pointing sets and design values, stepped `frames`
+/// times on `s`; the last command, or `None` if the configuration is refused.
+pub fn step(
+    s: &SensorFrame,
+    b_mta: &nalgebra::SMatrix<f64, 5, N_MTA>,
+    frames: u32,
+) -> Option<CommandFrame> {
+    let cfg = DfacConfig {
+        eigenvalues: EigenvalueSets {
+            ml1_linear: [0.0, 0.7, 0.75],
+            ml1_angular: [0.0, 0.985, 0.99],
+            ml2: [0.9995, 0.99945, 0.9994, 0.99935, 0.9993],
+            ml3: [0.97, 0.975, 0.98, 0.985],
+            attitude: [0.9994, 0.9992],
+        },
+        acquisition: None,
+        nominal: Nominal {
+            t: 0.1,
+            gps_period: 1.0,
+            mass: 1050.0,
+            inertia: [173.8, 2823.9, 2796.6],
+            b_ita: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            b_mta: *b_mta,
+            mta_max: 1.5e-3,
+            ita_range: [1e-3, 20e-3],
+            ita_slew: 2.5e-3,
+            ita_resolution: 12e-6,
+        },
+    };
+    let mut dfac = Dfac::new(&cfg).ok()?;
+    let mut c = None;
+    for _ in 0..frames {
+        c = Some(dfac.step(s));
+    }
+    c
+}
