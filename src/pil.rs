@@ -340,6 +340,10 @@ pub fn plant(
             }
             st.applied = held.frame;
             let (s, t) = plant.step(&held);
+            if let Err(e) = plant.check_state() {
+                *error = Some(anyhow::Error::new(e).context("the fine model"));
+                return;
+            }
             frames.push((s, held, t));
             stamps.push(st);
         }

@@ -221,6 +221,10 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         let cmd = bus.command;
         hashes.command(&cmd);
         let (s, t) = plant.step(&cmd);
+        if let Err(e) = plant.check_state() {
+            pb.finish_and_clear();
+            return Err(anyhow::Error::new(e).context("the fine model"));
+        }
         hashes.telemetry(&s, &t);
         columns.push(&s, &t);
         if let Some(w) = csv.as_mut() {

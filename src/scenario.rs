@@ -481,7 +481,7 @@ mod tests {
     fn negative_mass_is_named_with_range() {
         let e = err("[plant.spacecraft]\nmass_kg = -5.0\n");
         assert!(
-            e.contains("plant.spacecraft.mass_kg") && e.contains("-5") && e.contains("> 0"),
+            e.contains("plant.spacecraft.mass_kg") && e.contains("-5") && e.contains("[1, 100000]"),
             "{e}"
         );
     }
@@ -562,6 +562,42 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("run.duration_s") && e.contains("1.5"), "{e}");
+        for (text, key) in [
+            (
+                "[plant.spacecraft]\nmass_kg = 1e-300\n",
+                "plant.spacecraft.mass_kg",
+            ),
+            (
+                "[plant.spacecraft]\ninertia_kgm2 = [1e300, 1.0, 1.0, 0.0, 0.0, 0.0]\n",
+                "plant.spacecraft.inertia_kgm2[0]",
+            ),
+            (
+                "[plant.spacecraft]\ninitial_rate_urad_s = [0.0, 1e300, 0.0]\n",
+                "plant.spacecraft.initial_rate_urad_s[1]",
+            ),
+            (
+                "[plant.spacecraft]\ncop_offset_m = [1e300, 0.0, 0.0]\n",
+                "plant.spacecraft.cop_offset_m[0]",
+            ),
+            (
+                "[plant.magnetic]\nresidual_dipole_am2 = [0.0, 0.0, 1e300]\n",
+                "plant.magnetic.residual_dipole_am2[2]",
+            ),
+            (
+                "[plant.ita]\nposition_m = [1e300, 0.0, 0.0]\n",
+                "plant.ita.position_m[0]",
+            ),
+        ] {
+            let e = err(text);
+            assert!(e.contains(key) && e.contains("must be in"), "{e}");
+        }
+        // The IGRF table's dates are the epoch's range; a year out of any range says so too.
+        let e = err("[plant]\nepoch = \"2025-01-01T00:00:00Z\"\n");
+        assert!(e.contains("plant.epoch") && e.contains("2020-01-01"), "{e}");
+        let e = err("[plant]\nepoch = \"1900-01-01T00:00:00Z\"\n");
+        assert!(e.contains("plant.epoch") && e.contains("2000-01-01"), "{e}");
+        let e = err("[plant]\nepoch = \"2200-01-01T00:00:00Z\"\n");
+        assert!(e.contains("plant.epoch") && e.contains("year"), "{e}");
         let e = err("[plant.gradiometer]\nreadout_time_constant_s = -0.1\n");
         assert!(
             e.contains("plant.gradiometer.readout_time_constant_s"),

@@ -354,11 +354,12 @@ fn positive(key: &str, v: f64) -> Result<(), SimError> {
     }
 }
 
-fn finite3(key: &str, v: &[f64]) -> Result<(), SimError> {
-    match v.iter().find(|x| !x.is_finite()) {
-        Some(x) => Err(SimError::config(key, x, "must be finite")),
-        None => Ok(()),
+/// Each component in [-limit, limit], named with its index.
+fn ranges3(key: &str, v: &[f64], limit: f64) -> Result<(), SimError> {
+    for (k, x) in v.iter().enumerate() {
+        range(&format!("{key}[{k}]"), *x, -limit, limit)?;
     }
+    Ok(())
 }
 
 /// A duration that must be a whole number of frames (or zero when `zero_ok`).
@@ -387,7 +388,16 @@ pub(crate) fn frames_of(key: &str, v: f64, zero_ok: bool) -> Result<u64, SimErro
 impl PlantConfig {
     /// Check every parameter; the error names the first bad key, its value and the range.
     pub fn validate(&self) -> Result<(), SimError> {
-        crate::earth::Epoch::parse(&self.epoch)?;
+        let epoch = crate::earth::Epoch::parse(&self.epoch)?;
+        let (first, last) = crate::magnetic::Igrf::date_range();
+        if !(first..=last).contains(&(epoch.jd(0.0) - 2_440_587.5)) {
+            return Err(SimError::config(
+                "plant.epoch",
+                &self.epoch,
+                "must be in [2000-01-01T00:00:00Z, 2020-01-01T00:00:00Z]: the IGRF-14 table of the \
+                 fine model covers 2000-2015, extrapolated 5 years on its secular variation",
+            ));
+        }
         let o = &self.orbit;
         range("plant.orbit.altitude_km", o.altitude_km, 150.0, 1000.0)?;
         range("plant.orbit.inclination_deg", o.inclination_deg, 0.0, 180.0)?;
@@ -444,15 +454,23 @@ impl PlantConfig {
                 "must be in [1, 13]",
             ));
         }
-        finite3("plant.magnetic.residual_dipole_am2", &m.residual_dipole_am2)?;
+        ranges3(
+            "plant.magnetic.residual_dipole_am2",
+            &m.residual_dipole_am2,
+            1e4,
+        )?;
         frames_of(
             "plant.magnetic.update_interval_s",
             m.update_interval_s,
             true,
         )?;
         let s = &self.spacecraft;
-        positive("plant.spacecraft.mass_kg", s.mass_kg)?;
-        finite3("plant.spacecraft.inertia_kgm2", &s.inertia_kgm2)?;
+        // Physical ranges, far around GOCE, so nothing accepted here overflows the dynamics.
+        range("plant.spacecraft.mass_kg", s.mass_kg, 1.0, 1e5)?;
+        for (k, v) in s.inertia_kgm2.iter().enumerate() {
+            let (lo, hi) = if k < 3 { (1e-3, 1e6) } else { (-1e6, 1e6) };
+            range(&format!("plant.spacecraft.inertia_kgm2[{k}]"), *v, lo, hi)?;
+        }
         crate::dynamics::Inertia::new(&s.inertia_kgm2)?;
         for (k, v) in s.areas_m2.iter().enumerate() {
             range(&format!("plant.spacecraft.areas_m2[{k}]"), *v, 0.0, 100.0)?;
@@ -463,14 +481,17 @@ impl PlantConfig {
             1.0,
             4.0,
         )?;
-        finite3("plant.spacecraft.cop_offset_m", &s.cop_offset_m)?;
-        finite3(
+        ranges3("plant.spacecraft.cop_offset_m", &s.cop_offset_m, 10.0)?;
+        // Attitude within +-pi/2 (eq. 3's Euler angles), rate within 0.1 rad/s.
+        ranges3(
             "plant.spacecraft.initial_attitude_urad",
             &s.initial_attitude_urad,
+            1.5e6,
         )?;
-        finite3(
+        ranges3(
             "plant.spacecraft.initial_rate_urad_s",
             &s.initial_rate_urad_s,
+            1e5,
         )?;
         let t = &self.ita;
         range(
@@ -501,7 +522,7 @@ impl PlantConfig {
                 ));
             }
         }
-        positive("plant.ita.slew_mn_s", t.slew_mn_s)?;
+        range("plant.ita.slew_mn_s", t.slew_mn_s, 1e-6, 1e3)?;
         range("plant.ita.noise_un_rthz", t.noise_un_rthz, 0.0, 1000.0)?;
         range("plant.ita.misalignment_deg", t.misalignment_deg, 0.0, 10.0)?;
         range(
@@ -510,14 +531,14 @@ impl PlantConfig {
             -360.0,
             360.0,
         )?;
-        finite3("plant.ita.position_m", &t.position_m)?;
+        ranges3("plant.ita.position_m", &t.position_m, 10.0)?;
         range("plant.ita.scale_factor", t.scale_factor, 0.5, 1.5)?;
         range("plant.ita.time_constant_s", t.time_constant_s, 0.0, 1.0)?;
         let u = &self.mta;
-        positive("plant.mta.max_thrust_mn", u.max_thrust_mn)?;
+        range("plant.mta.max_thrust_mn", u.max_thrust_mn, 1e-6, 1e3)?;
         range("plant.mta.noise_un_rthz", u.noise_un_rthz, 0.0, 1000.0)?;
-        positive("plant.mta.arm_m", u.arm_m)?;
-        positive("plant.mta.radius_m", u.radius_m)?;
+        range("plant.mta.arm_m", u.arm_m, 0.01, 10.0)?;
+        range("plant.mta.radius_m", u.radius_m, 0.01, 10.0)?;
         range("plant.mta.cant_deg", u.cant_deg, 1.0, 89.0)?;
         for (k, v) in u.scale_factors.iter().enumerate() {
             range(&format!("plant.mta.scale_factors[{k}]"), *v, 0.5, 1.5)?;

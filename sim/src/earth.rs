@@ -74,8 +74,14 @@ impl Epoch {
             30,
             31,
         ];
-        if !(1900..=2100).contains(&year)
-            || !(1..=12).contains(&month)
+        if !(1900..=2100).contains(&year) {
+            return Err(SimError::config(
+                "plant.epoch",
+                s,
+                "year must be in [1900, 2100] (and the IGRF table covers 2000..2020)",
+            ));
+        }
+        if !(1..=12).contains(&month)
             || day < 1
             || day > mdays[month as usize - 1]
             || hh > 23

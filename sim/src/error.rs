@@ -22,6 +22,15 @@ pub enum SimError {
         /// Why it failed.
         reason: String,
     },
+    /// The state left the finite numbers: the run cannot go on (an input far outside what the
+    /// model is for, or a defect); the frame and the state named.
+    #[error("frame {frame}: non-finite plant state: {state}")]
+    NonFinite {
+        /// Frame just integrated.
+        frame: u64,
+        /// The state vector components.
+        state: String,
+    },
     /// The magnetic coefficient table could not be read.
     #[error("IGRF coefficient table line {line}: {reason}")]
     Igrf {

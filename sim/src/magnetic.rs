@@ -47,6 +47,12 @@ pub struct Igrf {
 }
 
 impl Igrf {
+    /// Dates the coefficient table serves, days since 1970: 2000-01-01 to 2020-01-01 (the last
+    /// 5 years on the 2010-2015 secular variation).
+    pub fn date_range() -> (f64, f64) {
+        (jan1_days(EPOCH_YEARS[0]), jan1_days(2020))
+    }
+
     /// Field truncated at `degree` (1..13) around the date `days_since_1970` (UTC days), valid
     /// for dates 2000..2020.
     pub fn new(degree: usize, days_since_1970: f64) -> Result<Self, SimError> {
@@ -77,8 +83,8 @@ impl Igrf {
             }
         }
         let days: Vec<f64> = EPOCH_YEARS.iter().map(|&y| jan1_days(y)).collect();
-        let last = jan1_days(2020);
-        if !(days[0]..=last).contains(&days_since_1970) {
+        let (first, last) = Self::date_range();
+        if !(first..=last).contains(&days_since_1970) {
             return Err(SimError::config(
                 "plant.epoch",
                 format!("{days_since_1970:.1} days after 1970"),

@@ -245,6 +245,33 @@ impl Plant {
         &self.state
     }
 
+    /// An error naming the frame and the state if any component is not finite (checked by the
+    /// runners after every step, so a run stops where the state broke, not at the report).
+    pub fn check_state(&self) -> Result<(), SimError> {
+        let s = &self.state;
+        let q = s.q.quaternion();
+        let finite =
+            s.r.iter()
+                .chain(s.v.iter())
+                .chain(s.w.iter())
+                .all(|x| x.is_finite())
+                && [q.w, q.i, q.j, q.k].iter().all(|x| x.is_finite());
+        if finite {
+            Ok(())
+        } else {
+            Err(SimError::NonFinite {
+                frame: self.frame,
+                state: format!(
+                    "r = {:?} m, v = {:?} m/s, q = {:?}, omega = {:?} rad/s",
+                    s.r.as_slice(),
+                    s.v.as_slice(),
+                    [q.w, q.i, q.j, q.k],
+                    s.w.as_slice()
+                ),
+            })
+        }
+    }
+
     /// The gravity model (for benches and tests).
     pub fn gravity(&self) -> &Gravity {
         &self.gravity
@@ -531,5 +558,27 @@ impl Plant {
     pub fn orbit_mean_drag(&self) -> f64 {
         let d = self.drag_along_initial_orbit(180);
         d.iter().sum::<f64>() / d.len() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_state_is_named_with_its_frame() {
+        let table: toml::Table =
+            toml::from_str(include_str!("../../scenarios/default.toml")).unwrap();
+        let cfg: PlantConfig = table["plant"].clone().try_into().unwrap();
+        let mut p = Plant::new(&cfg, 1).unwrap();
+        p.initial();
+        p.step(&CommandFrame::default());
+        assert!(p.check_state().is_ok());
+        p.state.w.y = f64::NAN;
+        let e = p.check_state().unwrap_err().to_string();
+        assert!(
+            e.contains("frame 1") && e.contains("omega") && e.contains("NaN"),
+            "{e}"
+        );
     }
 }
