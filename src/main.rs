@@ -77,17 +77,30 @@ struct Faults {
     late_plant: Option<[u64; 2]>,
 }
 
+/// Longest spin before blocking, us: beyond it the peer's death would go unnoticed for as long,
+/// at 100 % of a core (the liveness check runs between spin and block).
+const MAX_SPIN_US: u64 = 10_000;
+/// Longest injected plant delay, ms (a minute: far beyond any frame deadline).
+const MAX_LATE_MS: u64 = 60_000;
+/// Longest monitor wait for a plant to appear, s (a day).
+const MAX_WAIT_S: f64 = 86_400.0;
+
 fn solar_preset(s: &str) -> Result<SolarPreset, String> {
     s.parse()
 }
 
 fn frame_ms(s: &str) -> Result<[u64; 2], String> {
-    let bad = || format!("{s:?}: expected FRAME:MS, a frame number and a delay in ms");
+    let bad = || {
+        format!(
+            "{s:?}: expected FRAME:MS, a frame number and a delay in ms (at most {MAX_LATE_MS})"
+        )
+    };
     let (a, b) = s.split_once(':').ok_or_else(bad)?;
-    Ok([
-        a.trim().parse().map_err(|_| bad())?,
-        b.trim().parse().map_err(|_| bad())?,
-    ])
+    let ms: u64 = b.trim().parse().map_err(|_| bad())?;
+    if ms > MAX_LATE_MS {
+        return Err(bad());
+    }
+    Ok([a.trim().parse().map_err(|_| bad())?, ms])
 }
 
 fn frame_range(s: &str) -> Result<[u64; 2], String> {
@@ -111,7 +124,7 @@ struct LinkArgs {
     run_id: String,
     /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
     /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(0..=MAX_SPIN_US))]
     spin_us: u64,
 }
 
@@ -268,7 +281,7 @@ enum Command {
         run_id: Option<String>,
         /// Busy-poll this long before blocking on the peer's event, microseconds (0 = block at
         /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(0..=MAX_SPIN_US))]
         spin_us: u64,
         /// Results folder.
         #[arg(long, value_name = "DIR")]
@@ -487,10 +500,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             every,
             wait_s,
         } => {
-            if !(wait_s.is_finite() && wait_s >= 0.0) {
+            if !(wait_s.is_finite() && (0.0..=MAX_WAIT_S).contains(&wait_s)) {
                 return Err(Failure(
                     2,
-                    anyhow::anyhow!("--wait-s {wait_s}: must be a finite number of seconds >= 0"),
+                    anyhow::anyhow!("--wait-s {wait_s}: must be in [0, {MAX_WAIT_S}] s"),
                 ));
             }
             let w = dfac::monitor::watch(

@@ -299,6 +299,28 @@ mod cli {
             assert!(err.contains(key), "{args:?}: {err}");
             std::fs::remove_dir_all(dir).ok();
         }
+        // Bounds on the flags that once panicked, hung or spun unchecked.
+        for (args, key) in [
+            (
+                &["monitor", "--run-id", "x", "--wait-s", "1e300"][..],
+                "--wait-s",
+            ),
+            (
+                &[
+                    "pil",
+                    "--wall-clock",
+                    "--late-plant",
+                    "5:18446744073709551615",
+                ][..],
+                "--late-plant",
+            ),
+            (&["pil", "--spin-us", "100000000"][..], "--spin-us"),
+        ] {
+            let o = dfac(args);
+            assert_eq!(o.status.code(), Some(2), "{args:?}");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(err.contains(key), "{args:?}: {err}");
+        }
     }
 
     #[test]
