@@ -365,7 +365,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
-        Command::Timing(args) => dfac::timing::run(&args).map_err(|e| Failure(3, e)),
+        Command::Timing(args) => {
+            args.validate().map_err(|e| Failure(2, e))?;
+            dfac::timing::run(&args).map_err(|e| Failure(3, e))
+        }
         Command::Run {
             scenario,
             open_loop,

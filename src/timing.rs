@@ -511,19 +511,27 @@ fn drive<B>(
     ))
 }
 
-/// Runs `dfac timing`.
-pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
-    if args.frames == 0 {
-        bail!("--frames must be >= 1");
-    }
-    if !(args.period_ms.is_finite() && args.period_ms >= 0.01 && args.period_ms <= 60_000.0) {
-        bail!("--period-ms = {}: must be in [0.01, 60000]", args.period_ms);
-    }
-    if let Some(p) = args.priority {
-        if !(1..=99).contains(&p) {
-            bail!("--priority = {p}: must be in [1, 99]");
+impl TimingArgs {
+    /// Refuse arguments the run cannot use (bad input, before anything runs).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.frames == 0 {
+            bail!("--frames must be >= 1");
         }
+        if !(self.period_ms.is_finite() && self.period_ms >= 0.01 && self.period_ms <= 60_000.0) {
+            bail!("--period-ms = {}: must be in [0.01, 60000]", self.period_ms);
+        }
+        if let Some(p) = self.priority {
+            if !(1..=99).contains(&p) {
+                bail!("--priority = {p}: must be in [1, 99]");
+            }
+        }
+        Ok(())
     }
+}
+
+/// `dfac timing`: validate, run, write the results folder.
+pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
+    args.validate()?;
     let period = Duration::from_nanos((args.period_ms * 1e6).round() as u64);
     let out = args.out.clone().unwrap_or_else(default_out_dir);
     std::fs::create_dir_all(&out)

@@ -315,6 +315,8 @@ mod cli {
                 "--late-plant",
             ),
             (&["pil", "--spin-us", "100000000"][..], "--spin-us"),
+            (&["timing", "--frames", "0"][..], "--frames"),
+            (&["timing", "--priority", "500"][..], "--priority"),
         ] {
             let o = dfac(args);
             assert_eq!(o.status.code(), Some(2), "{args:?}");
