@@ -458,6 +458,95 @@ mod allocation {
             "{feasible} feasible, {infeasible} infeasible"
         );
     }
+
+    #[test]
+    fn demands_on_the_feasibility_boundary_are_met() {
+        // d = B u* with one or two thrusters of u* exactly at 0 or at max: feasible in exact
+        // arithmetic, so the allocation must meet it, at no more thrust than u*.
+        let a = allocator();
+        let b = *a.matrix();
+        let max = a.max_thrust();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for case in 0..2000 {
+            let mut u = SVector::<f64, 8>::from_fn(|_, _| rng.random_range(0.0..max));
+            for _ in 0..1 + case % 2 {
+                u[rng.random_range(0..8)] = if rng.random_bool(0.5) { max } else { 0.0 };
+            }
+            let d = b * u;
+            let got = a
+                .solve_exact(&d)
+                .unwrap_or_else(|| panic!("case {case}: boundary demand refused: u* = {u:?}"));
+            let w = b * SVector::<f64, 8>::from_column_slice(&got);
+            // As for interior demands: the wrench to round-off of ~1e-3 N (m) demands.
+            assert!(
+                (w - d).norm() < 1e-14,
+                "case {case}: residual {:e}",
+                (w - d).norm()
+            );
+            let (sum, star): (f64, f64) = (got.iter().sum(), u.sum());
+            assert!(sum <= star + 1e-14, "case {case}: {sum} > {star}");
+        }
+    }
+
+    #[test]
+    fn scaled_torques_keep_the_largest_force_fraction_that_fits() {
+        // Demands whose torques alone do not fit: after the torque scale, the force fraction
+        // must be the LP's largest feasible one at that scale (found here by bisection on the
+        // brute-force LP's feasibility, independent of the allocator).
+        let a = allocator();
+        let b = *a.matrix();
+        let max = a.max_thrust();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let (mut cases, mut partial) = (0, 0);
+        while cases < 150 {
+            let d = Demand::new(
+                rng.random_range(-3e-3..3e-3),
+                rng.random_range(-3e-3..3e-3),
+                rng.random_range(-1e-3..1e-3),
+                rng.random_range(-8e-3..8e-3),
+                rng.random_range(-8e-3..8e-3),
+            );
+            let torques = Demand::new(0.0, 0.0, d[2], d[3], d[4]);
+            if a.solve_exact(&torques).is_some() {
+                continue;
+            }
+            cases += 1;
+            let alloc = a.allocate(&d);
+            let ts = alloc.torque_scale;
+            let with = |fs: f64| Demand::new(d[0] * fs, d[1] * fs, d[2] * ts, d[3] * ts, d[4] * ts);
+            let (mut ok, mut bad) = (0.0, 1.0);
+            if brute_force(&b, max, &with(1.0)).is_some() {
+                ok = 1.0;
+            } else {
+                for _ in 0..30 {
+                    let mid = 0.5 * (ok + bad);
+                    if brute_force(&b, max, &with(mid)).is_some() {
+                        ok = mid;
+                    } else {
+                        bad = mid;
+                    }
+                }
+            }
+            // Both bisections resolve 2^-24 = 6e-8 of the force, but the torque scale sits
+            // within 2^-24 of its own boundary, where the sliver left for the force makes its
+            // fraction sensitive to the LP's 1e-12 N feasibility tolerance (seen: 3e-7). 1e-6
+            // of the force is < 5 nN, 400 times below the MTA noise per frame (2 uN).
+            assert!(
+                (alloc.force_scale - ok).abs() < 1e-6,
+                "force fraction {} vs LP {ok} at torque scale {ts}",
+                alloc.force_scale
+            );
+            if ok > 1e-3 {
+                partial += 1;
+            }
+            let w = b * SVector::<f64, 8>::from_column_slice(&alloc.thrust);
+            let target = with(alloc.force_scale);
+            assert!((w - target).norm() < 1e-12, "delivered {w:?} vs {target:?}");
+        }
+        // Part of the force does fit beside the scaled torques in a good share of the cases
+        // (the review found 248 of 598): the test exercises that path.
+        assert!(partial > 10, "{partial} of {cases} with a partial force");
+    }
 }
 
 mod garbage {

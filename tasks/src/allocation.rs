@@ -11,7 +11,8 @@
 //! Saturation: when the demand cannot be met, the lateral forces are dropped first (lateral
 //! drag-free is the least critical; the paper's magnetic mode leaves it free), by the largest
 //! fraction that still fits (bisection, fixed 24 steps); if torques alone do not fit they are
-//! scaled down too. Both are reported.
+//! scaled down to their largest fraction that fits, and then the largest fraction of the force
+//! that fits beside them is delivered. Both are reported.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -117,6 +118,10 @@ impl Allocator {
         if !up.iter().all(|x| x.is_finite()) {
             return None;
         }
+        // Round-off of B^+ d and of the sums below, scaled to the problem: a demand exactly on
+        // the feasibility boundary (a thruster exactly at 0 or max) must not be refused for
+        // it; the clamp at the end removes the excess.
+        let tol = 1e-12 * self.max.max(up.amax());
         // Per ring: alpha + beta in [-mA, max - MA], alpha - beta in [-mB, max - MB].
         let mut lo = f64::NEG_INFINITY;
         let mut hi = f64::INFINITY;
@@ -125,15 +130,14 @@ impl Allocator {
             let [a, bb] = pairs;
             let (m_a, mx_a) = (up[a[0]].min(up[a[1]]), up[a[0]].max(up[a[1]]));
             let (m_b, mx_b) = (up[bb[0]].min(up[bb[1]]), up[bb[0]].max(up[bb[1]]));
-            if mx_a - m_a > self.max || mx_b - m_b > self.max {
+            if mx_a - m_a > self.max + tol || mx_b - m_b > self.max + tol {
                 return None;
             }
             lo = lo.max(-(m_a + m_b) / 2.0);
             hi = hi.min((2.0 * self.max - mx_a - mx_b) / 2.0);
             ext[ring] = [m_a, mx_a, m_b, mx_b];
         }
-        // Tolerance for round-off at exactly tight demands.
-        if lo > hi + 1e-15 * self.max {
+        if lo > hi + tol {
             return None;
         }
         let alpha = lo.min(hi);
@@ -182,11 +186,14 @@ impl Allocator {
             }
             ok
         };
-        let (fs, ts) = if self.solve_exact(&with(0.0, 1.0)).is_some() {
-            (bisect(&|k| with(k, 1.0)), 1.0)
+        // Torques first: all of them if they fit alone, else their largest fraction; then the
+        // largest fraction of the lateral force that still fits beside them.
+        let ts = if self.solve_exact(&with(0.0, 1.0)).is_some() {
+            1.0
         } else {
-            (0.0, bisect(&|k| with(0.0, k)))
+            bisect(&|k| with(0.0, k))
         };
+        let fs = bisect(&|k| with(k, ts));
         let thrust = self.solve_exact(&with(fs, ts)).unwrap_or([0.0; N_MTA]);
         Allocation {
             thrust,
