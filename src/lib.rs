@@ -7,6 +7,7 @@ pub mod monitor;
 pub mod pil;
 pub mod replay;
 pub mod report;
+pub mod results;
 pub mod runner;
 pub mod scenario;
 pub mod telemetry;

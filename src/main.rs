@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 
 use std::time::Duration;
 
+use dfac::results::{self, Staging, TargetError};
 use dfac::runner::{self, RunOptions};
 use dfac::scenario::{Overrides, Scenario, DEFAULT_TOML};
 use dfac_ipc::transport::Wait;
@@ -181,9 +182,14 @@ enum Command {
         /// without it the DFAC closes the loop and the exit status says whether TABLE 1 is met.
         #[arg(long)]
         open_loop: bool,
-        /// Results folder (default: runs/<name>-seed<seed>-<UTC time>).
+        /// Results folder (default: runs/<name>-seed<seed>-<UTC time>, with -2, -3, ... when
+        /// taken); refused when not empty unless --force.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Replace a results folder that is not empty (or a file or link where it goes): the
+        /// new results are written beside it and swapped in at the end.
+        #[arg(long)]
+        force: bool,
         /// Write every N-th frame to telemetry.csv (10 = once per simulated second, 36 MB for
         /// the 24 h default; 1 = every frame); 0 writes none. The report always analyses
         /// every frame.
@@ -204,9 +210,14 @@ enum Command {
         scenario: ScenarioArgs,
         #[command(flatten)]
         link: LinkArgs,
-        /// Results folder.
+        /// Results folder, written in place (created if missing; files in it are replaced,
+        /// symbolic links refused).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Set by `dfac pil`: --out is its temporary folder, renamed when both processes end;
+        /// do not print it as the results folder.
+        #[arg(long, hide = true)]
+        staged: bool,
         /// Write every N-th frame to telemetry.csv (10 = once per simulated second, 36 MB for
         /// the 24 h default; 1 = every frame); 0 writes none. The report always analyses
         /// every frame.
@@ -270,9 +281,14 @@ enum Command {
         /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
         #[arg(long, default_value_t = 50)]
         spin_us: u64,
-        /// Results folder.
+        /// Results folder (default: runs/<name>-seed<seed>-<UTC time>, with -2, -3, ... when
+        /// taken); refused when not empty unless --force.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Replace a results folder that is not empty (or a file or link where it goes): the
+        /// new results are written beside it and swapped in at the end.
+        #[arg(long)]
+        force: bool,
         /// The plant writes every N-th frame to telemetry.csv; 0 writes none.
         #[arg(long, value_name = "N", default_value_t = 10)]
         telemetry_every: u64,
@@ -357,18 +373,21 @@ fn run(cli: Cli) -> Result<(), Failure> {
             scenario,
             open_loop,
             out,
+            force,
             telemetry_every,
             quiet,
         } => {
             let scn = load(&scenario)?;
             let mode = if open_loop { Mode::Open } else { Mode::Closed };
-            simulate(&scn, out, telemetry_every, quiet, mode)
+            let place = Place::Staged(stage(&scn, out, force)?);
+            simulate(&scn, place, telemetry_every, quiet, mode)
         }
         Command::Plant {
             wall,
             scenario,
             link: LinkArgs { run_id, spin_us },
             out,
+            staged,
             telemetry_every,
             quiet,
         } => {
@@ -377,7 +396,15 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 Some(wc) => Mode::WallClock(run_id, wc),
                 None => Mode::Remote(run_id, wait(spin_us)),
             };
-            simulate(&scn, out, telemetry_every, quiet, mode)
+            // Given a folder (by `dfac pil`, or by hand), the plant writes there in place.
+            let place = match out {
+                Some(dir) => Place::Direct {
+                    dir,
+                    announce: !staged,
+                },
+                None => Place::Staged(stage(&scn, None, false)?),
+            };
+            simulate(&scn, place, telemetry_every, quiet, mode)
         }
         Command::Replay { log } => {
             let r = dfac::replay::replay(&log).map_err(|e| Failure(2, e))?;
@@ -434,8 +461,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 std::fs::create_dir_all(&dir)
                     .with_context(|| format!("creating {}", dir.display()))
                     .map_err(io)?;
-                std::fs::write(
-                    dir.join("controller.json"),
+                results::write(
+                    &dir.join("controller.json"),
                     serde_json::to_string_pretty(&r).unwrap_or_default() + "\n",
                 )
                 .context("writing controller.json")
@@ -456,6 +483,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             run_id,
             spin_us,
             out,
+            force,
             telemetry_every,
             quiet,
         } => {
@@ -477,7 +505,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 spin_us,
                 wall,
                 run_id,
-                out,
+                OutArgs { out, force },
                 telemetry_every,
                 quiet,
             )
@@ -536,41 +564,100 @@ struct PilWall {
     faults: Faults,
 }
 
+/// `--out` and `--force` of `dfac pil`.
+struct OutArgs {
+    out: Option<PathBuf>,
+    force: bool,
+}
+
+/// Where a run writes its results.
+enum Place {
+    /// Into a temporary folder renamed into place when the results are complete.
+    Staged(Staging),
+    /// Into `dir` itself (a PIL child given `--out`); `announce`: print it as the results
+    /// folder (not when it is `dfac pil`'s temporary folder).
+    Direct { dir: PathBuf, announce: bool },
+}
+
+/// The results folder of a `run` or `pil` (or a plant without `--out`): a given `--out` is
+/// checked first (exit 2 when refused); the temporary folder is created beside it.
+fn stage(scn: &Scenario, out: Option<PathBuf>, force: bool) -> Result<Staging, Failure> {
+    let (target, unique) = match out {
+        Some(p) => {
+            results::check_target(&p, force).map_err(|e| match e {
+                TargetError::Refused(e) => Failure(2, e),
+                TargetError::Io(e) => Failure(3, e),
+            })?;
+            (p, false)
+        }
+        None => (runner::default_out_dir(scn), true),
+    };
+    Staging::begin(target, unique, force).map_err(|e| Failure(3, e))
+}
+
+/// `e`, saying where the partial results of a failed run are.
+fn kept(place: &Place, e: anyhow::Error) -> anyhow::Error {
+    match place {
+        Place::Staged(s) => e.context(format!(
+            "the run did not complete; its partial results are kept in {} (not renamed to {})",
+            s.dir().display(),
+            s.target().display()
+        )),
+        Place::Direct { .. } => e,
+    }
+}
+
 /// Run the plant with a law in this process (or answered by a controller process), write the
 /// results folder, print the summary; exit 1 when TABLE 1 is not met in closed loop.
 fn simulate(
     scn: &Scenario,
-    out: Option<PathBuf>,
+    place: Place,
     telemetry_every: u64,
     quiet: bool,
     mode: Mode,
 ) -> Result<(), Failure> {
-    let out_dir = out.unwrap_or_else(|| runner::default_out_dir(scn));
-    let io = |e: anyhow::Error| Failure(3, e);
-    std::fs::create_dir_all(&out_dir)
-        .with_context(|| format!("creating results folder {}", out_dir.display()))
-        .map_err(io)?;
-    std::fs::write(out_dir.join("scenario.toml"), scn.to_toml())
-        .context("writing scenario.toml")
-        .map_err(io)?;
+    let out_dir = match &place {
+        Place::Staged(s) => s.dir().to_path_buf(),
+        Place::Direct { dir, .. } => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating results folder {}", dir.display()))
+                .map_err(|e| Failure(3, e))?;
+            dir.clone()
+        }
+    };
+    let fail = |code: u8| {
+        let place = &place;
+        move |e: anyhow::Error| Failure(code, kept(place, e))
+    };
+    results::write(&out_dir.join("scenario.toml"), scn.to_toml())
+        .with_context(|| format!("writing {}", out_dir.join("scenario.toml").display()))
+        .map_err(fail(3))?;
     let opts = RunOptions {
         out_dir: out_dir.clone(),
         telemetry_every,
         progress: !quiet,
     };
     let (outcome, mode) = match mode {
-        Mode::Open => (runner::open_loop(scn, &opts).map_err(io)?, "open_loop"),
-        Mode::Closed => (runner::closed_loop(scn, &opts).map_err(io)?, "closed_loop"),
+        Mode::Open => (runner::open_loop(scn, &opts).map_err(fail(3))?, "open_loop"),
+        Mode::Closed => (
+            runner::closed_loop(scn, &opts).map_err(fail(3))?,
+            "closed_loop",
+        ),
         Mode::Remote(run_id, w) => (
-            runner::pil_plant(scn, &opts, &run_id, w).map_err(|e| Failure(4, e))?,
+            runner::pil_plant(scn, &opts, &run_id, w).map_err(fail(4))?,
             "pil_lockstep",
         ),
         Mode::WallClock(run_id, wc) => (
-            dfac::pil::plant(scn, &opts, &run_id, &wc).map_err(|e| Failure(4, e))?,
+            dfac::pil::plant(scn, &opts, &run_id, &wc).map_err(fail(4))?,
             "pil_wall_clock",
         ),
     };
-    let summary = dfac::report::write(scn, &outcome, &out_dir, mode).map_err(io)?;
+    let summary = dfac::report::write(scn, &outcome, &out_dir, mode).map_err(fail(3))?;
+    // Complete (TABLE 1 met or not): into place.
+    let (out_dir, announce) = match place {
+        Place::Staged(s) => (s.commit().map_err(|e| Failure(3, e))?, true),
+        Place::Direct { dir, announce } => (dir, announce),
+    };
     println!(
         "dfac ({mode}): {} ({} frames, {:.1} h simulated) in {:.2} s wall, x{:.0} real time",
         summary.scenario,
@@ -608,7 +695,9 @@ fn simulate(
     if closed {
         print!("{}", dfac::report::terminal_table(&summary));
     }
-    println!("  results in {}", out_dir.display());
+    if announce {
+        println!("  results in {}", out_dir.display());
+    }
     if closed && !summary.table1_pass {
         let cause = if summary.envelope.model.inside {
             String::new()
@@ -637,12 +726,19 @@ fn pil(
     spin_us: u64,
     wall: Option<PilWall>,
     run_id: Option<String>,
-    out: Option<PathBuf>,
+    OutArgs { out, force }: OutArgs,
     telemetry_every: u64,
     quiet: bool,
 ) -> Result<(), Failure> {
     let scn = load(scenario)?;
-    let out_dir = out.unwrap_or_else(|| runner::default_out_dir(&scn));
+    // Both children write into one temporary folder, renamed when both have ended.
+    let staging = stage(&scn, out, force)?;
+    let out_dir = staging.dir().to_path_buf();
+    let partial = format!(
+        "the partial results are kept in {} (not renamed to {})",
+        out_dir.display(),
+        staging.target().display()
+    );
     let exe = std::env::current_exe()
         .context("locating the dfac executable")
         .map_err(|e| Failure(3, e))?;
@@ -709,7 +805,10 @@ fn pil(
         "--record".into(),
         out_dir.join("sensors.log").display().to_string(),
     ]);
-    let mut controller = spawn("controller", &controller_wall)?;
+    let mut controller = spawn("controller", &controller_wall).inspect_err(|_| {
+        // Nothing is written yet.
+        let _ = std::fs::remove_dir(&out_dir);
+    })?;
     if let Some([a, b]) = wall.as_ref().and_then(|w| w.faults.drop_sensor_frames) {
         plant_wall.extend(["--drop-sensor-frames".into(), format!("{a}..{b}")]);
     }
@@ -719,31 +818,38 @@ fn pil(
     plant_wall.extend([
         "--out".into(),
         out_dir.display().to_string(),
+        "--staged".into(),
         "--telemetry-every".into(),
         telemetry_every.to_string(),
     ]);
     if quiet {
         plant_wall.push("--quiet".into());
     }
-    let mut plant = spawn("plant", &plant_wall)?;
-    let p = plant
-        .wait()
-        .context("waiting for the plant")
-        .map_err(|e| Failure(3, e))?;
+    let io = |e: anyhow::Error| Failure(3, e.context(partial.clone()));
+    let mut plant = spawn("plant", &plant_wall)
+        .map_err(|Failure(c, e)| Failure(c, e.context(partial.clone())))?;
+    let p = plant.wait().context("waiting for the plant").map_err(io)?;
     let c = controller
         .wait()
         .context("waiting for the controller")
-        .map_err(|e| Failure(3, e))?;
-    // One report: the controller's part appended to the plant's.
-    if let (Some(0 | 1), Some(0)) = (p.code(), c.code()) {
-        merge_controller_report(&out_dir).map_err(|e| Failure(3, e))?;
-    }
-    match (p.code(), c.code()) {
-        (Some(0), Some(0)) => Ok(()),
-        (Some(1), Some(0)) => Err(Failure(1, anyhow::anyhow!("TABLE 1 not met (see report.md)"))),
-        (pc, cc) => Err(Failure(
+        .map_err(io)?;
+    if !matches!((p.code(), c.code()), (Some(0 | 1), Some(0))) {
+        let (pc, cc) = (p.code(), c.code());
+        return Err(Failure(
             4,
-            anyhow::anyhow!("PIL processes ended with plant {pc:?}, controller {cc:?} (see their messages above)"),
+            anyhow::anyhow!("PIL processes ended with plant {pc:?}, controller {cc:?} (see their messages above); {partial}"),
+        ));
+    }
+    // Complete (TABLE 1 met or not): one report, the controller's part appended to the
+    // plant's, and the folder into place.
+    merge_controller_report(&out_dir).map_err(io)?;
+    let out_dir = staging.commit().map_err(|e| Failure(3, e))?;
+    println!("  results in {}", out_dir.display());
+    match p.code() {
+        Some(0) => Ok(()),
+        _ => Err(Failure(
+            1,
+            anyhow::anyhow!("TABLE 1 not met (see report.md)"),
         )),
     }
 }
@@ -752,14 +858,14 @@ fn pil(
 fn merge_controller_report(dir: &std::path::Path) -> anyhow::Result<()> {
     let path = dir.join("controller.json");
     let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        results::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let c: dfac::pil::ControllerOutcome =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let report = dir.join("report.md");
-    let mut md = std::fs::read_to_string(&report)
+    let mut md = results::read_to_string(&report)
         .with_context(|| format!("reading {}", report.display()))?;
     md.push_str(&dfac::pil::controller_section(&c));
-    std::fs::write(&report, md).with_context(|| format!("writing {}", report.display()))
+    results::write(&report, md).with_context(|| format!("writing {}", report.display()))
 }
 
 fn main() -> ExitCode {

@@ -435,7 +435,8 @@ pub fn plant(
 
 fn write_link_csv(path: &Path, stamps: &[FrameStamps], latency: &[u64]) -> anyhow::Result<()> {
     use std::io::Write;
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let f = crate::results::create_file(path)
+        .with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
     writeln!(
         w,
@@ -504,8 +505,8 @@ impl ControllerOutcome {
         if self.release_latency.is_empty() {
             return Ok(());
         }
-        let f =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let f = crate::results::create_file(path)
+            .with_context(|| format!("creating {}", path.display()))?;
         let mut w = std::io::BufWriter::new(f);
         writeln!(w, "release,controller_release_latency_ns")?;
         for (k, l) in &self.release_latency {

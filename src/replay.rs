@@ -94,7 +94,8 @@ impl Recorder {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
-        let f = File::create(path).with_context(|| format!("creating log {}", path.display()))?;
+        let f = crate::results::create_file(path)
+            .with_context(|| format!("creating log {}", path.display()))?;
         anyhow::ensure!(
             scenario_toml.len() <= MAX_SCENARIO,
             "the scenario ({} bytes) is longer than a log holds ({MAX_SCENARIO})",

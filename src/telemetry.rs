@@ -114,7 +114,7 @@ pub struct CsvWriter {
 impl CsvWriter {
     /// Create `path` and write the header.
     pub fn create(path: &Path, every: u64) -> std::io::Result<Self> {
-        let mut out = BufWriter::with_capacity(1 << 20, File::create(path)?);
+        let mut out = BufWriter::with_capacity(1 << 20, crate::results::create_file(path)?);
         writeln!(out, "{CSV_HEADER}")?;
         Ok(Self {
             out,

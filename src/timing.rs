@@ -688,8 +688,8 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
         report: timed.report,
     };
     let json = serde_json::to_string_pretty(&file).context("serialising timing.json")?;
-    std::fs::write(out.join("timing.json"), json + "\n").context("writing timing.json")?;
-    std::fs::write(out.join("timing.md"), markdown(&file)).context("writing timing.md")?;
+    crate::results::write(&out.join("timing.json"), json + "\n").context("writing timing.json")?;
+    crate::results::write(&out.join("timing.md"), markdown(&file)).context("writing timing.md")?;
     write_histogram(&out, &timed.latencies, &file.report)?;
 
     if args.quiet {
@@ -710,7 +710,7 @@ fn spawn_logger(
     stop: Arc<AtomicBool>,
 ) -> anyhow::Result<std::thread::JoinHandle<anyhow::Result<(u64, u64)>>> {
     let create = |p: &Path| {
-        std::fs::File::create(p)
+        crate::results::create_file(p)
             .map(std::io::BufWriter::new)
             .with_context(|| format!("creating {}", p.display()))
     };
@@ -798,13 +798,14 @@ fn write_histogram(out: &Path, lat: &[u64], report: &TimingReport) -> anyhow::Re
     for (i, c) in b.iter().enumerate() {
         let _ = writeln!(csv, "{},{},{}", i, i + 1, c);
     }
-    std::fs::write(out.join("release_latency.csv"), csv).context("writing release_latency.csv")?;
+    crate::results::write(&out.join("release_latency.csv"), csv)
+        .context("writing release_latency.csv")?;
     let mut raw = String::with_capacity(lat.len() * 8 + 16);
     raw.push_str("latency_ns\n");
     for v in lat {
         let _ = writeln!(raw, "{v}");
     }
-    std::fs::write(out.join("release_latency_frames.csv"), raw)
+    crate::results::write(&out.join("release_latency_frames.csv"), raw)
         .context("writing release_latency_frames.csv")?;
     // One bar per non-empty bin, from a base of 0.5 (a log axis cannot show zero); a NaN
     // point lifts the pen between bars.

@@ -163,7 +163,7 @@ fn write_psd_csv(
         }
         s.push('\n');
     }
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+    crate::results::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
 struct Figures<'a> {
@@ -254,7 +254,7 @@ pub fn write(
     let who = if run.link.is_some() { "plant " } else { "" };
     let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
     md.push_str(&crate::timing::timing_section(&run.timing));
-    std::fs::write(out.join("report.md"), md).context("writing report.md")?;
+    crate::results::write(&out.join("report.md"), md).context("writing report.md")?;
     Ok(summary)
 }
 
@@ -475,13 +475,13 @@ fn analyse(
         pil_link: run.link.clone(),
         files: figs.files,
     };
-    std::fs::write(
-        out.join("summary.json"),
+    crate::results::write(
+        &out.join("summary.json"),
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .context("writing summary.json")?;
-    std::fs::write(
-        out.join("timing.json"),
+    crate::results::write(
+        &out.join("timing.json"),
         serde_json::to_string_pretty(&run.timing)? + "\n",
     )
     .context("writing timing.json")?;

@@ -179,7 +179,7 @@ impl Plot {
     pub fn save(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
         let mut text = self.to_svg();
         text.push('\n');
-        std::fs::write(path, text)
+        crate::results::write(path.as_ref(), text)
     }
 
     /// Renders the plot as a standalone SVG document, starting with `<svg`
