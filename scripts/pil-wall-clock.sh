@@ -5,7 +5,7 @@
 # sides, the latency distributions, both executives' release latency, and the hypervisor
 # steal time during the run (/proc/stat), which no priority can prevent. With MONITOR=1 a
 # `dfac monitor` is attached for the whole run (one line per simulated minute) and its count
-# of frames received and lost is printed.
+# of frames received and lost is printed (its output in OUT.monitor.txt).
 # Usage: [MONITOR=1] scripts/pil-wall-clock.sh [DURATION_S=600] [OUT=runs/pil-wall-clock-<UTC>]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,16 +14,17 @@ out=${2:-runs/pil-wall-clock-$(date -u +%Y%m%dT%H%M%S)}
 cargo build --release -q
 steal() { awk '/^cpu /{print $9}' /proc/stat; }
 run_id=wallclock-$$
-mkdir -p "$out"
+# dfac pil refuses a non-empty results folder: the monitor's output goes beside it.
+mkdir -p "$(dirname "$out")"
 s0=$(steal)
 if [ "${MONITOR:-0}" = 1 ]; then
-  target/release/dfac monitor --run-id "$run_id" --every 600 >"$out/monitor.txt" 2>&1 &
+  target/release/dfac monitor --run-id "$run_id" --every 600 >"$out.monitor.txt" 2>&1 &
 fi
 target/release/dfac pil --wall-clock --duration "$dur" --fifo 80 --mlock --run-id "$run_id" \
   --plant-cpu 0 --controller-cpu 1 --quiet --out "$out" >/dev/null 2>&1 || true
 s1=$(steal)
 wait
-if [ "${MONITOR:-0}" = 1 ]; then tail -n 1 "$out/monitor.txt"; fi
+if [ "${MONITOR:-0}" = 1 ]; then tail -n 1 "$out.monitor.txt"; fi
 python3 - "$out" "$s0" "$s1" "$(getconf CLK_TCK)" <<'PY'
 import json, sys
 out, s0, s1, hz = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
