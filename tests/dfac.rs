@@ -1854,4 +1854,72 @@ mod results_folders {
         assert!(out.join("controller.json").is_file());
         assert_eq!(names(&dir), ["p"]);
     }
+
+    /// The controller process started by the `dfac pil` of pid `parent`, if it runs yet.
+    fn controller_of(parent: u32) -> Option<i32> {
+        for e in std::fs::read_dir("/proc").ok()?.flatten() {
+            let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<i32>().ok()) else {
+                continue;
+            };
+            let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+                continue;
+            };
+            // pid (comm) state ppid ...
+            let ppid = stat
+                .rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+                .and_then(|p| p.parse::<u32>().ok());
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let first_arg = cmd.split(|b| *b == 0).nth(1).unwrap_or_default();
+            if ppid == Some(parent) && first_arg == b"controller" {
+                return Some(pid);
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn a_failed_pil_run_keeps_its_partial_folder_under_the_temporary_name() {
+        let dir = temp_dir("pil-partial");
+        let out = dir.join("p");
+        let mut pil = dfac()
+            .args(["pil", "--duration", "20000", "--quiet", "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let tmp = dir.join(format!(".p.partial-{}", pil.id()));
+        // Kill the controller once the plant is writing (its telemetry.csv is created after
+        // the link is up).
+        let t0 = std::time::Instant::now();
+        let victim = loop {
+            if let Some(c) = controller_of(pil.id()).filter(|_| tmp.join("telemetry.csv").exists())
+            {
+                break c;
+            }
+            if t0.elapsed().as_secs() > 20 {
+                let _ = pil.kill();
+                panic!("the PIL run did not start");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let killed = Command::new("kill")
+            .args(["-KILL", &victim.to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        let o = pil.wait_with_output().unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(4), "{e}");
+        assert!(
+            e.contains(&format!("partial results are kept in {}", tmp.display())),
+            "{e}"
+        );
+        assert!(!out.exists(), "a failed run must not appear complete");
+        assert!(tmp.join("scenario.toml").is_file());
+        assert!(!tmp.join("report.md").exists());
+        let tmp_name = tmp.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(names(&dir), [tmp_name]);
+    }
 }
