@@ -849,7 +849,10 @@ fn pil(
         Some(0) => Ok(()),
         _ => Err(Failure(
             1,
-            anyhow::anyhow!("TABLE 1 not met (see report.md)"),
+            anyhow::anyhow!(
+                "TABLE 1 not met (see {})",
+                out_dir.join("report.md").display()
+            ),
         )),
     }
 }
