@@ -332,6 +332,24 @@ enum Command {
     },
 }
 
+/// A line on stdout; a full disk or a closed pipe is an error (exit 3), not a panic.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*)
+            .map_err(|e| Failure(3, anyhow::Error::new(e).context("writing to stdout")))?
+    }};
+}
+
+/// Text on stdout without a newline, as [`say`].
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout().lock(), $($t)*)
+            .map_err(|e| Failure(3, anyhow::Error::new(e).context("writing to stdout")))?
+    }};
+}
+
 /// An error with its exit code.
 struct Failure(u8, anyhow::Error);
 
@@ -370,9 +388,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     seed: None,
                     solar: None,
                 })?;
-                print!("{}", s.to_toml());
+                say_raw!("{}", s.to_toml());
             } else if print_default {
-                print!("{DEFAULT_TOML}");
+                say_raw!("{DEFAULT_TOML}");
             } else {
                 return Err(Failure(
                     2,
@@ -424,7 +442,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Replay { log } => {
             let r = dfac::replay::replay(&log).map_err(|e| Failure(2, e))?;
-            println!(
+            say!(
                 "dfac replay {}: {} frames compared",
                 log.display(),
                 r.frames
@@ -445,7 +463,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     ),
                 ));
             }
-            println!("  commands bit-identical to the recorded ones");
+            say!("  commands bit-identical to the recorded ones");
             Ok(())
         }
         Command::Controller {
@@ -461,13 +479,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 None => runner::pil_controller(&scn, &run_id, wait(spin_us), record.as_deref()),
             }
             .map_err(|e| Failure(4, e))?;
-            println!(
+            say!(
                 "dfac controller: {} frames answered, command hash {}",
-                r.frames, r.command_hash
+                r.frames,
+                r.command_hash
             );
             if let Some(l) = &r.link {
                 let c = &l.sensors;
-                println!(
+                say!(
                     "  sensor frames fresh {}, stale {}, missing {}, gap frames {}; safe-mode frames {}",
                     c.fresh, c.stale, c.missing, c.gap_frames, l.safe
                 );
@@ -674,7 +693,7 @@ fn simulate(
         Place::Staged(s) => (s.commit().map_err(|e| Failure(3, e))?, true),
         Place::Direct { dir, announce } => (dir, announce),
     };
-    println!(
+    say!(
         "dfac ({mode}): {} ({} frames, {:.1} h simulated) in {:.2} s wall, x{:.0} real time",
         summary.scenario,
         summary.frames,
@@ -682,7 +701,7 @@ fn simulate(
         summary.wall_time_s,
         summary.real_time_factor
     );
-    println!(
+    say!(
         "  along-track drag {:.2} mN mean ({:.2}..{:.2}); Welch nperseg {} x {} segments (F0: {} x {})",
         summary.drag.mean_mn,
         summary.drag.min_mn,
@@ -692,10 +711,10 @@ fn simulate(
         summary.welch_f0.nperseg,
         summary.welch_f0.segments
     );
-    println!("  command hash {}", summary.command_hash);
+    say!("  command hash {}", summary.command_hash);
     if let Some(l) = &summary.pil_link {
         let c = &l.commands;
-        println!(
+        say!(
             "  commands fresh {}, stale {}, missing {}, repeated {}, gap frames {}; end to end p50 {:.3} ms, max {:.3} ms",
             c.fresh,
             c.stale,
@@ -707,12 +726,12 @@ fn simulate(
         );
     }
     let closed = mode != "open_loop";
-    print!("{}", summary.envelope.terminal(summary.solar));
+    say_raw!("{}", summary.envelope.terminal(summary.solar));
     if closed {
-        print!("{}", dfac::report::terminal_table(&summary));
+        say_raw!("{}", dfac::report::terminal_table(&summary));
     }
     if announce {
-        println!("  results in {}", out_dir.display());
+        say!("  results in {}", out_dir.display());
     }
     if closed && !summary.table1_pass {
         let cause = if summary.envelope.model.inside {
@@ -860,7 +879,7 @@ fn pil(
     // plant's, and the folder into place.
     merge_controller_report(&out_dir).map_err(io)?;
     let out_dir = staging.commit().map_err(|e| Failure(3, e))?;
-    println!("  results in {}", out_dir.display());
+    say!("  results in {}", out_dir.display());
     match p.code() {
         Some(0) => Ok(()),
         _ => Err(Failure(
@@ -888,7 +907,15 @@ fn merge_controller_report(dir: &std::path::Path) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let flushed = |r: Result<(), Failure>| {
+        use std::io::Write as _;
+        r.and_then(|()| {
+            std::io::stdout()
+                .flush()
+                .map_err(|e| Failure(3, anyhow::Error::new(e).context("writing to stdout")))
+        })
+    };
+    match flushed(run(Cli::parse())) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure(code, e)) => {
             eprintln!("dfac: error: {e:#}");

@@ -700,13 +700,17 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
     crate::results::write(&out.join("timing.md"), markdown(&file)).context("writing timing.md")?;
     write_histogram(&out, &timed.latencies, &file.report)?;
 
+    // A full disk or a closed pipe on stdout is an error, not a panic.
+    use std::io::Write as _;
+    let mut o = std::io::stdout().lock();
     if args.quiet {
-        println!("{}", out.display());
+        writeln!(o, "{}", out.display())
     } else {
-        print!("{}", summary(&file, &rt_report));
-        println!("  results in {}", out.display());
+        write!(o, "{}", summary(&file, &rt_report))
+            .and_then(|()| writeln!(o, "  results in {}", out.display()))
     }
-    Ok(())
+    .and_then(|()| o.flush())
+    .context("writing to stdout")
 }
 
 /// One logger thread for both queues (the executive's events and the telemetry records),

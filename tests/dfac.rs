@@ -326,6 +326,36 @@ mod cli {
     }
 
     #[test]
+    fn a_full_stdout_is_reported_with_exit_3_not_a_panic() {
+        // /dev/full: every write fails with ENOSPC, as a full disk would.
+        let full = || {
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .unwrap()
+        };
+        let dir = temp_dir("full");
+        for args in [
+            vec!["scenario", "--print-default"],
+            vec!["run", "--open-loop", "--duration", "10", "--quiet", "--out"],
+        ] {
+            let mut c = Command::new(env!("CARGO_BIN_EXE_dfac"));
+            c.args(&args);
+            if args[0] == "run" {
+                c.arg(dir.join("r"));
+            }
+            let o = c.stdout(full()).output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(3), "{args:?}: {err}");
+            assert!(
+                err.contains("writing to stdout") && !err.contains("panicked"),
+                "{err}"
+            );
+        }
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
     fn print_default_is_the_embedded_file() {
         let o = dfac(&["scenario", "--print-default"]);
         assert!(o.status.success());
