@@ -294,9 +294,9 @@ mod tests {
         assert!((b * ones).norm() < 1e-12, "{}", b * ones);
     }
 
-    #[test]
-    fn ita_limits_slew_quantisation() {
-        let cfg = ItaConfig {
+    /// The T5 range, resolution and slew, no noise, no lag, unit scale factor.
+    fn ita_cfg() -> ItaConfig {
+        ItaConfig {
             thrust_range_mn: [1.0, 20.0],
             resolution_un: 12.0,
             slew_mn_s: 2.5,
@@ -306,7 +306,12 @@ mod tests {
             position_m: [-2.6, 0.005, 0.0],
             scale_factor: 1.0,
             time_constant_s: 0.0,
-        };
+        }
+    }
+
+    #[test]
+    fn ita_limits_slew_quantisation() {
+        let cfg = ita_cfg();
         let mut ita = Ita::new(&cfg, &Streams::new(1));
         // Below range: clamped to min, then to the nearest step inside the range (1 mN is not a
         // multiple of 12 uN: 84 steps = 1.008 mN).
@@ -327,15 +332,9 @@ mod tests {
     #[test]
     fn scale_factors_scale_the_delivered_thrust() {
         let mut ita_cfg = ItaConfig {
-            thrust_range_mn: [1.0, 20.0],
             resolution_un: 0.0,
-            slew_mn_s: 2.5,
-            noise_un_rthz: 0.0,
-            misalignment_deg: 0.0,
-            misalignment_azimuth_deg: 0.0,
-            position_m: [-2.6, 0.0, 0.0],
             scale_factor: 0.98,
-            time_constant_s: 0.0,
+            ..ita_cfg()
         };
         let mut ita = Ita::new(&ita_cfg, &Streams::new(1));
         assert!((ita.deliver(5e-3) - 0.98 * 5e-3).abs() < 1e-18);
