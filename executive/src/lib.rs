@@ -46,6 +46,7 @@ pub mod report;
 pub mod rt;
 pub mod task;
 pub mod telemetry;
+pub mod trace;
 
 use core::time::Duration;
 
