@@ -34,6 +34,11 @@ pub trait Clock {
     fn now(&mut self) -> u64;
     /// The kind, for reports.
     fn kind(&self) -> ClockKind;
+    /// Time zero on `CLOCK_MONOTONIC` (see [`mono_ns`]) if this clock runs on it, so that
+    /// other threads can relate their own readings to the releases.
+    fn origin_mono(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// Simulated time released by the caller: each frame starts exactly at its release.
@@ -128,6 +133,9 @@ impl Clock for Monotonic {
     }
     fn kind(&self) -> ClockKind {
         ClockKind::Monotonic
+    }
+    fn origin_mono(&self) -> Option<u64> {
+        Some(self.t0)
     }
 }
 

@@ -118,6 +118,25 @@ pub struct TaskEvidence {
     pub releases: u64,
     /// Releases whose wall execution time exceeded the budget.
     pub budget_violations: u64,
+    /// Releases that returned a `TaskError`.
+    pub errors: u64,
+    /// The last error's text.
+    pub last_error: Option<&'static str>,
+}
+
+/// Evidence of one LET task's rate group (its own thread in the preemptive mode).
+#[derive(Clone, Debug)]
+pub struct GroupEvidence {
+    /// Release latency: start of the job - its scheduled release, ns.
+    pub latency: NsHistogram,
+    /// Response time: end of the job - its scheduled release, ns.
+    pub response: NsHistogram,
+    /// Jobs released.
+    pub releases: u64,
+    /// Jobs not finished by their deadline (output not published).
+    pub deadline_misses: u64,
+    /// Releases not made because the previous job still ran (cycle slips).
+    pub cycle_slips: u64,
 }
 
 /// Frame counters; never throttled.
@@ -138,6 +157,18 @@ pub struct Counters {
     /// Overrun and budget log events suppressed by throttling (the counters above still count
     /// every one).
     pub log_suppressed: u64,
+    /// Task releases that returned an error (all tasks).
+    #[serde(default)]
+    pub task_errors: u64,
+    /// LET jobs that missed their deadline (all LET tasks).
+    #[serde(default)]
+    pub deadline_misses: u64,
+    /// LET releases not made because the previous job still ran.
+    #[serde(default)]
+    pub cycle_slips: u64,
+    /// The first frame in safe mode (a task error under the safe-mode policy).
+    #[serde(default)]
+    pub safe_mode_from: Option<u64>,
 }
 
 /// All evidence of one executive.
@@ -149,13 +180,15 @@ pub struct Evidence {
     pub latency: NsHistogram,
     /// Frame response time: end of the frame's last task - scheduled release, ns.
     pub response: NsHistogram,
+    /// Per LET task, in the table's LET order.
+    pub groups: Vec<GroupEvidence>,
     /// Counters.
     pub counters: Counters,
 }
 
 impl Evidence {
     /// Allocates everything for `n` tasks.
-    pub fn new(n: usize, max_ns: u64, samples: usize, cpu: bool) -> Self {
+    pub fn new(n: usize, lets: usize, max_ns: u64, samples: usize, cpu: bool) -> Self {
         let tasks = (0..n)
             .map(|_| TaskEvidence {
                 wall: NsHistogram::new(max_ns),
@@ -163,12 +196,24 @@ impl Evidence {
                 samples: SampleRing::new(samples),
                 releases: 0,
                 budget_violations: 0,
+                errors: 0,
+                last_error: None,
+            })
+            .collect();
+        let groups = (0..lets)
+            .map(|_| GroupEvidence {
+                latency: NsHistogram::new(max_ns),
+                response: NsHistogram::new(max_ns),
+                releases: 0,
+                deadline_misses: 0,
+                cycle_slips: 0,
             })
             .collect();
         Self {
             tasks,
             latency: NsHistogram::new(max_ns),
             response: NsHistogram::new(max_ns),
+            groups,
             counters: Counters::default(),
         }
     }

@@ -1,8 +1,17 @@
 //! The frame loop: release, run the released tasks in priority order, measure, apply the
-//! overrun policy.
+//! overrun policy; LET tasks sampled at their release and published at their deadline.
 //!
-//! Frame `k` is released at `k * T` after start. Its released tasks run to completion one after
-//! the other in rate-monotonic order (a cyclic executive: no preemption inside a frame). Around
+//! Frame `k` is released at `k * T` after start. At the boundary the executive first handles
+//! the LET tasks (see [`crate::task`]): it publishes the output of every LET job whose deadline
+//! is `k` (if it finished in time and without error), counts a deadline miss for one that did
+//! not, and samples the inputs of those released at `k`. Then the direct tasks run to
+//! completion one after the other in rate-monotonic order on the caller's bus. The LET jobs
+//! released at `k` run on their views: after the direct tasks in the same thread
+//! ([`Executive::run_frame`], the cyclic mode, also for targets without threads), or each on
+//! its own lower-priority thread ([`Executive::run_preemptive`]), where the next 10 Hz release
+//! preempts them. Both modes give the same data flow, so the same commands, whenever every
+//! job meets its deadline; in lockstep the preemptive mode waits for a job at its deadline (the
+//! deadline is logical), so lockstep is deterministic in both. Around
 //! each task the loop reads `CLOCK_MONOTONIC` (and, with [`CpuTime::PerTask`], the thread CPU
 //! clock); timestamps are chained (the end of one task is the start of the next), so a task's
 //! time includes the executive's few tens of ns of dispatch and measurement. Nothing on this
@@ -17,10 +26,19 @@
 
 use core::time::Duration;
 
-use crate::clock::{mono_ns, thread_cpu_ns, Clock};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use crossbeam_queue::ArrayQueue;
+
+use crate::clock::{mono_ns, thread_cpu_ns, Clock, ClockKind};
 use crate::evidence::{Counters, Evidence};
-use crate::task::TaskTable;
+use crate::rt::{self, RtConfig, RtReport};
+use crate::task::{OnError, Task, TaskError, TaskTable};
 use crate::telemetry::{Event, TelemetryTx};
+use crate::trace::{
+    GroupInfo, MissKind, Missed, Release, Slice, SliceOutcome, Trace, TraceRecorder,
+};
 use crate::FramePeriod;
 
 /// What to do when a frame overruns into the next release.
@@ -63,6 +81,8 @@ pub struct Config {
     pub log_every: u64,
     /// Send a `Frame` telemetry event every this many frames; 0 = never (default).
     pub telemetry_every: u64,
+    /// Record a schedule trace of the first this many frames; 0 = none (default).
+    pub trace_frames: u64,
 }
 
 impl Default for Config {
@@ -75,6 +95,7 @@ impl Default for Config {
             samples_per_task: 1 << 16,
             log_every: 100,
             telemetry_every: 0,
+            trace_frames: 0,
         }
     }
 }
@@ -100,6 +121,13 @@ pub struct FrameOutcome {
     pub late: bool,
     /// Releases dropped after this frame.
     pub skipped_after: u64,
+    /// Task releases of this frame that returned an error.
+    pub errors: u32,
+    /// Safe mode is latched (this frame or earlier, by a task error under
+    /// [`OnError::SafeMode`]): the caller commands its safe state.
+    pub safe_mode: bool,
+    /// LET deadline misses found at this frame's boundary.
+    pub deadline_misses: u32,
 }
 
 impl FrameOutcome {
@@ -144,7 +172,78 @@ impl Log {
     }
 }
 
-/// A rate-monotonic cyclic executive over a fixed task table and a clock.
+/// An overrun injected into a task (`--overrun TASK:MS[@FRAME]`): after its release's own
+/// work, the task busy-waits `extra_ns` on the wall clock, in every release or only in the
+/// release of frame `at`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Injection {
+    /// The task's name.
+    pub task: &'static str,
+    /// Extra execution time, ns.
+    pub extra_ns: u64,
+    /// Only the release of this frame (`None`: every release).
+    pub at: Option<u64>,
+}
+
+/// No task of that name in the table.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("no task `{name}` in the task table (tasks: {known})")]
+pub struct UnknownTask {
+    /// The name asked for.
+    pub name: String,
+    /// The table's names, comma-separated.
+    pub known: String,
+}
+
+/// Where the preemptive mode runs its LET threads.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Preemption {
+    /// SCHED_FIFO priority of the dispatcher (set by the caller, e.g. with [`rt::apply`]);
+    /// LET task `j` in rate-monotonic order gets `dispatcher - 1 - j`. `None`: the default
+    /// policy for all (no preemption guarantee: the OS shares the CPUs).
+    pub dispatcher_priority: Option<i32>,
+    /// Pin every LET thread to this CPU (pin the dispatcher there too, to make preemption
+    /// the only way the LET job and the fast tasks share time).
+    pub cpu: Option<usize>,
+}
+
+/// One LET job: its view travels to the worker thread and back.
+struct Job<'a, B: ?Sized> {
+    frame: u64,
+    view: &'a mut B,
+    spin_ns: u64,
+    result: Result<(), TaskError>,
+    start: u64,
+    end: u64,
+    cpu_ns: Option<u64>,
+}
+
+struct Mailbox<'a, B: ?Sized> {
+    to_worker: ArrayQueue<Job<'a, B>>,
+    to_dispatcher: ArrayQueue<Job<'a, B>>,
+    stop: AtomicBool,
+}
+
+/// A finished job, waiting for its deadline.
+struct Done {
+    frame: u64,
+    ok: bool,
+}
+
+#[derive(Default)]
+struct LetState {
+    /// Release frame of the job out (running or finished, not yet collected).
+    outstanding: Option<u64>,
+    /// Its deadline miss was counted.
+    missed: bool,
+    /// Collected and waiting for its deadline to be published.
+    done: Option<Done>,
+    /// Released in this frame, to run inline after the direct tasks (cyclic mode).
+    inline: bool,
+}
+
+/// A rate-monotonic executive over a fixed task table and a clock: direct tasks cyclic, LET
+/// tasks inline ([`Self::run_frame`]) or preemptive ([`Self::run_preemptive`]).
 pub struct Executive<'a, B: ?Sized, C: Clock, const N: usize> {
     table: TaskTable<'a, B, N>,
     budgets: heapless::Vec<u64, N>,
@@ -157,6 +256,23 @@ pub struct Executive<'a, B: ?Sized, C: Clock, const N: usize> {
     next: u64,
     late_next: bool,
     consecutive_late: u32,
+    lets: heapless::Vec<LetState, N>,
+    workers: Option<Vec<(Arc<Mailbox<'a, B>>, std::thread::Thread)>>,
+    injections: heapless::Vec<Injection, 4>,
+    trace: Option<TraceRecorder>,
+    origin: u64,
+    priorities: heapless::Vec<i32, N>,
+}
+
+#[inline]
+fn spin_until(t: u64) -> u64 {
+    loop {
+        let now = mono_ns();
+        if now >= t {
+            return now;
+        }
+        core::hint::spin_loop();
+    }
 }
 
 impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
@@ -164,13 +280,21 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
     pub fn new(table: TaskTable<'a, B, N>, clock: C, config: Config) -> Self {
         let ns = |d: Duration| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
         let budgets = table.specs().map(|s| ns(s.budget_time())).collect();
+        let n_let = table.lets.len();
         let evidence = Evidence::new(
             table.len(),
+            n_let,
             ns(config.histogram_max),
             config.samples_per_task,
             config.cpu_time == CpuTime::PerTask,
         );
+        let trace = (config.trace_frames > 0).then(|| {
+            let per_frame = table.len() as u64 + 2;
+            let slices = (config.trace_frames * per_frame).min(1 << 20) as usize;
+            TraceRecorder::new(slices, slices)
+        });
         Self {
+            lets: (0..n_let).map(|_| LetState::default()).collect(),
             table,
             budgets,
             clock,
@@ -187,6 +311,11 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
             next: 0,
             late_next: false,
             consecutive_late: 0,
+            workers: None,
+            injections: heapless::Vec::new(),
+            trace,
+            origin: 0,
+            priorities: (0..n_let + 1).map(|_| 0).collect(),
         }
     }
 
@@ -196,9 +325,46 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
         self
     }
 
+    /// Injects an overrun into the task named `task` (at most four injections).
+    pub fn inject(
+        &mut self,
+        task: &str,
+        extra: Duration,
+        at: Option<u64>,
+    ) -> Result<(), UnknownTask> {
+        let Some(name) = self.table.specs().map(|s| s.name()).find(|n| *n == task) else {
+            let known: Vec<&str> = self.table.specs().map(|s| s.name()).collect();
+            return Err(UnknownTask {
+                name: task.to_string(),
+                known: known.join(", "),
+            });
+        };
+        let extra_ns = u64::try_from(extra.as_nanos()).unwrap_or(u64::MAX);
+        self.injections
+            .push(Injection {
+                task: name,
+                extra_ns,
+                at,
+            })
+            .map_err(|_| UnknownTask {
+                name: format!("{task} (a fifth injection)"),
+                known: "at most four injections".into(),
+            })
+    }
+
+    #[inline]
+    fn injected(&self, task: &'static str, frame: u64) -> u64 {
+        self.injections
+            .iter()
+            .filter(|j| j.task == task && j.at.is_none_or(|a| a == frame))
+            .map(|j| j.extra_ns)
+            .sum()
+    }
+
     /// Sets time zero (frame 0 is released at once); implied by the first frame.
     pub fn start(&mut self) {
         self.clock.start();
+        self.origin = self.clock.origin_mono().unwrap_or_else(mono_ns);
         self.started = true;
     }
 
@@ -207,6 +373,240 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
         let end = self.next + releases;
         while self.next < end {
             self.run_frame(bus);
+        }
+    }
+
+    /// Records a finished LET job's evidence; returns whether it met its deadline.
+    fn collect(&mut self, j: usize, job: &Job<'a, B>) -> bool {
+        let i = self.table.direct_len() + j;
+        let spec = self.table.lets[j].spec;
+        let p = self.period_ns;
+        let release = self.origin + job.frame * p;
+        let deadline = release + u64::from(spec.period()) * p;
+        let lockstep = self.clock.kind() == ClockKind::Lockstep;
+        let exec = job.end.saturating_sub(job.start);
+        let ev = &mut self.evidence;
+        let te = &mut ev.tasks[i];
+        te.wall.record(exec);
+        te.samples.push(exec);
+        te.releases += 1;
+        if let (Some(h), Some(c)) = (&mut te.cpu, job.cpu_ns) {
+            h.record(c);
+        }
+        let over = exec > self.budgets[i];
+        if over {
+            te.budget_violations += 1;
+            ev.counters.budget_violations += 1;
+        }
+        if let Err(e) = job.result {
+            te.errors += 1;
+            te.last_error = Some(e.0);
+            ev.counters.task_errors += 1;
+        }
+        let g = &mut ev.groups[j];
+        // In lockstep a job starts at its release and meets its deadline by definition
+        // (simulated time); its execution time is real.
+        let (latency, response) = if lockstep {
+            (0, exec)
+        } else {
+            (
+                job.start.saturating_sub(release),
+                job.end.saturating_sub(release),
+            )
+        };
+        g.latency.record(latency);
+        g.response.record(response);
+        let on_time = lockstep || job.end <= deadline;
+        if let Some(t) = &mut self.trace {
+            let outcome = if job.result.is_err() {
+                SliceOutcome::Error
+            } else if !on_time {
+                SliceOutcome::DeadlineMiss
+            } else if over {
+                SliceOutcome::OverBudget
+            } else {
+                SliceOutcome::Ok
+            };
+            t.slice(Slice {
+                task: spec.name(),
+                group: (j + 1) as u8,
+                frame: job.frame,
+                start_ns: job.start.saturating_sub(self.origin),
+                end_ns: job.end.saturating_sub(self.origin),
+                outcome,
+            });
+        }
+        if job.result.is_err() && spec.error_policy() == OnError::SafeMode {
+            ev.counters
+                .safe_mode_from
+                .get_or_insert(job.frame + u64::from(spec.period()));
+        }
+        on_time
+    }
+
+    /// The LET boundary of frame `k`: collect, publish, count misses, sample and release.
+    fn let_boundary(&mut self, k: u64, bus: &mut B) -> u32 {
+        let mut misses = 0;
+        let lockstep = self.clock.kind() == ClockKind::Lockstep;
+        for j in 0..self.lets.len() {
+            let spec = self.table.lets[j].spec;
+            let period = u64::from(spec.period());
+            // A worker's finished job comes back with the view; in lockstep the deadline is
+            // logical, so wait for it there.
+            if let Some(workers) = &self.workers {
+                let mb = Arc::clone(&workers[j].0);
+                loop {
+                    if let Some(job) = mb.to_dispatcher.pop() {
+                        let on_time = self.collect(j, &job);
+                        let st = &mut self.lets[j];
+                        st.outstanding = None;
+                        st.done = Some(Done {
+                            frame: job.frame,
+                            ok: on_time && job.result.is_ok() && !st.missed,
+                        });
+                        self.table.lets[j].view = Some(job.view);
+                        break;
+                    }
+                    let due = self.lets[j].outstanding.is_some_and(|r| r + period <= k);
+                    if !(lockstep && due) {
+                        break;
+                    }
+                    std::thread::yield_now();
+                }
+            }
+            let st = &mut self.lets[j];
+            if let Some(d) = st.done.take() {
+                if d.frame + period <= k {
+                    if d.ok && d.frame + period == k {
+                        let e = &mut self.table.lets[j];
+                        if let Some(view) = e.view.as_deref() {
+                            (e.io.publish)(spec.name(), bus, view);
+                        }
+                    }
+                } else {
+                    st.done = Some(d);
+                }
+            }
+            if let Some(r) = st.outstanding {
+                if r + period <= k && !st.missed {
+                    st.missed = true;
+                    misses += 1;
+                    self.evidence.groups[j].deadline_misses += 1;
+                    self.evidence.counters.deadline_misses += 1;
+                    if let Some(t) = &mut self.trace {
+                        t.missed(Missed {
+                            group: (j + 1) as u8,
+                            frame: r,
+                            at_ns: k * self.period_ns,
+                            kind: MissKind::Deadline,
+                        });
+                    }
+                }
+            }
+            if spec.released(k) {
+                let st = &mut self.lets[j];
+                let e = &mut self.table.lets[j];
+                match (st.outstanding, e.view.as_deref_mut()) {
+                    (None, Some(view)) => {
+                        (e.io.sample)(spec.name(), view, bus);
+                        st.outstanding = Some(k);
+                        st.missed = false;
+                        self.evidence.groups[j].releases += 1;
+                        if let Some(t) = &mut self.trace {
+                            t.release(Release {
+                                group: (j + 1) as u8,
+                                frame: k,
+                                release_ns: k * self.period_ns,
+                                start_ns: k * self.period_ns,
+                            });
+                        }
+                        match &self.workers {
+                            Some(w) => {
+                                let view = e.view.take().expect("matched Some above");
+                                let job = Job {
+                                    frame: k,
+                                    view,
+                                    spin_ns: 0,
+                                    result: Ok(()),
+                                    start: 0,
+                                    end: 0,
+                                    cpu_ns: None,
+                                };
+                                let spin = self
+                                    .injections
+                                    .iter()
+                                    .filter(|x| {
+                                        x.task == spec.name() && x.at.is_none_or(|a| a == k)
+                                    })
+                                    .map(|x| x.extra_ns)
+                                    .sum();
+                                let job = Job {
+                                    spin_ns: spin,
+                                    ..job
+                                };
+                                // Cannot be full: one job per LET task is ever out.
+                                let _ = w[j].0.to_worker.push(job);
+                                w[j].1.unpark();
+                            }
+                            None => st.inline = true,
+                        }
+                    }
+                    _ => {
+                        self.evidence.groups[j].cycle_slips += 1;
+                        self.evidence.counters.cycle_slips += 1;
+                        if let Some(t) = &mut self.trace {
+                            t.missed(Missed {
+                                group: (j + 1) as u8,
+                                frame: k,
+                                at_ns: k * self.period_ns,
+                                kind: MissKind::CycleSlip,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        misses
+    }
+
+    /// Runs the LET jobs released in this frame in the dispatcher's thread (cyclic mode).
+    fn run_inline(&mut self, k: u64) {
+        let cpu = self.config.cpu_time == CpuTime::PerTask;
+        for j in 0..self.lets.len() {
+            if !core::mem::take(&mut self.lets[j].inline) {
+                continue;
+            }
+            let name = self.table.lets[j].spec.name();
+            let spin = self.injected(name, k);
+            let e = &mut self.table.lets[j];
+            let (Some(task), Some(view)) = (e.task.as_deref_mut(), e.view.take()) else {
+                continue;
+            };
+            let c0 = if cpu { Some(thread_cpu_ns()) } else { None };
+            let start = mono_ns();
+            let result = task.run(k, view);
+            let mut end = mono_ns();
+            if spin > 0 {
+                end = spin_until(end + spin);
+            }
+            let cpu_ns = c0.map(|c| thread_cpu_ns().saturating_sub(c));
+            let job = Job {
+                frame: k,
+                view,
+                spin_ns: spin,
+                result,
+                start,
+                end,
+                cpu_ns,
+            };
+            let on_time = self.collect(j, &job);
+            let st = &mut self.lets[j];
+            st.outstanding = None;
+            st.done = Some(Done {
+                frame: k,
+                ok: on_time && job.result.is_ok(),
+            });
+            self.table.lets[j].view = Some(job.view);
         }
     }
 
@@ -222,18 +622,47 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
         let start = self.clock.wait_until(release).max(release);
         let cpu = self.config.cpu_time == CpuTime::PerTask;
         let t_start = mono_ns();
-        let mut t = t_start;
+        let deadline_misses = if self.lets.is_empty() {
+            0
+        } else {
+            self.let_boundary(k, bus)
+        };
+        let mut t = mono_ns();
         let mut c = if cpu { thread_cpu_ns() } else { 0 };
-        let (mut ran, mut over) = (0u32, 0u32);
-        let ev = &mut self.evidence;
-        for (i, e) in self.table.entries.iter_mut().enumerate() {
-            if !e.spec.released(k) {
+        let (mut ran, mut over, mut errors) = (0u32, 0u32, 0u32);
+        let tracing = self
+            .trace
+            .as_ref()
+            .is_some_and(|_| k < self.config.trace_frames);
+        if tracing {
+            if let Some(tr) = &mut self.trace {
+                tr.release(Release {
+                    group: 0,
+                    frame: k,
+                    release_ns: release,
+                    start_ns: t_start.saturating_sub(self.origin),
+                });
+            }
+        }
+        for i in 0..self.table.entries.len() {
+            let spec = self.table.entries[i].spec;
+            if !spec.released(k) {
                 continue;
             }
-            e.task.run(k, bus);
-            let t1 = mono_ns();
+            let spin = if self.injections.is_empty() {
+                0
+            } else {
+                self.injected(spec.name(), k)
+            };
+            let result = self.table.entries[i].task.run(k, bus);
+            let mut t1 = mono_ns();
+            if spin > 0 {
+                t1 = spin_until(t1 + spin);
+            }
             let exec = t1 - t;
+            let t0 = t;
             t = t1;
+            let ev = &mut self.evidence;
             let te = &mut ev.tasks[i];
             te.wall.record(exec);
             te.samples.push(exec);
@@ -245,11 +674,21 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
             }
             ran += 1;
             let budget = self.budgets[i];
-            if exec > budget {
+            let violated = exec > budget;
+            if let Err(e) = result {
+                errors += 1;
+                te.errors += 1;
+                te.last_error = Some(e.0);
+                ev.counters.task_errors += 1;
+                if spec.error_policy() == OnError::SafeMode {
+                    ev.counters.safe_mode_from.get_or_insert(k);
+                }
+            }
+            if violated {
                 te.budget_violations += 1;
                 ev.counters.budget_violations += 1;
                 over += 1;
-                let task = e.spec.name();
+                let task = spec.name();
                 self.log
                     .throttled(k, &mut ev.counters, |suppressed| Event::Budget {
                         frame: k,
@@ -259,7 +698,26 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                         suppressed,
                     });
             }
+            if tracing {
+                if let Some(tr) = &mut self.trace {
+                    tr.slice(Slice {
+                        task: spec.name(),
+                        group: 0,
+                        frame: k,
+                        start_ns: t0.saturating_sub(self.origin),
+                        end_ns: t1.saturating_sub(self.origin),
+                        outcome: if result.is_err() {
+                            SliceOutcome::Error
+                        } else if violated {
+                            SliceOutcome::OverBudget
+                        } else {
+                            SliceOutcome::Ok
+                        },
+                    });
+                }
+            }
         }
+        let ev = &mut self.evidence;
         let latency = start - release;
         let response = latency + (t - t_start);
         ev.latency.record(latency);
@@ -268,6 +726,10 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
         if late {
             ev.counters.late += 1;
         }
+        if self.workers.is_none() && !self.lets.is_empty() {
+            self.run_inline(k);
+        }
+        let ev = &mut self.evidence;
 
         let end = self.clock.now();
         let overrun = end > (k + 1) * p;
@@ -319,7 +781,129 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
             overrun,
             late,
             skipped_after: skipped,
+            errors,
+            safe_mode: ev.counters.safe_mode_from.is_some_and(|f| f <= k),
+            deadline_misses,
         }
+    }
+
+    /// Runs `body` (which calls [`Self::run_frame`]) with every LET task on its own thread:
+    /// SCHED_FIFO below the dispatcher by rate-monotonic rank where `preemption` asks and the
+    /// OS allows (the report of each thread's set-up is returned), pinned where asked. The
+    /// threads and their queues are created here, before the first frame; at the end every
+    /// outstanding job is waited for and collected.
+    pub fn run_preemptive<R>(
+        &mut self,
+        preemption: Preemption,
+        body: impl FnOnce(&mut Self) -> R,
+    ) -> (R, Vec<RtReport>)
+    where
+        B: Send,
+    {
+        let n = self.lets.len();
+        if n == 0 {
+            return (body(self), Vec::new());
+        }
+        let mailboxes: Vec<Arc<Mailbox<'a, B>>> = (0..n)
+            .map(|_| {
+                Arc::new(Mailbox {
+                    to_worker: ArrayQueue::new(1),
+                    to_dispatcher: ArrayQueue::new(1),
+                    stop: AtomicBool::new(false),
+                })
+            })
+            .collect();
+        let tasks: Vec<&'a mut (dyn Task<B> + Send)> = self
+            .table
+            .lets
+            .iter_mut()
+            .map(|e| e.task.take().expect("LET task present between runs"))
+            .collect();
+        let cpu = self.config.cpu_time == CpuTime::PerTask;
+        if let Some(pr) = preemption.dispatcher_priority {
+            self.priorities[0] = pr;
+        }
+        let (out, reports, returned) = std::thread::scope(|s| {
+            let (rtx, rrx) = std::sync::mpsc::channel::<RtReport>();
+            let mut handles = Vec::with_capacity(n);
+            for (j, task) in tasks.into_iter().enumerate() {
+                let mb = Arc::clone(&mailboxes[j]);
+                let rt_cfg = RtConfig {
+                    fifo_priority: preemption
+                        .dispatcher_priority
+                        .map(|p| (p - 1 - j as i32).max(1)),
+                    lock_memory: false,
+                    cpu: preemption.cpu,
+                };
+                self.priorities[j + 1] = rt_cfg.fifo_priority.unwrap_or(0);
+                let rtx = rtx.clone();
+                let h = std::thread::Builder::new()
+                    .name(format!("let-{j}"))
+                    .spawn_scoped(s, move || {
+                        let _ = rtx.send(rt::apply_quiet(&rt_cfg));
+                        worker(task, &mb, cpu)
+                    })
+                    .expect("spawning a LET thread");
+                handles.push(h);
+            }
+            drop(rtx);
+            let reports: Vec<RtReport> = rrx.iter().take(n).collect();
+            self.workers = Some(
+                handles
+                    .iter()
+                    .zip(&mailboxes)
+                    .map(|(h, m)| (Arc::clone(m), h.thread().clone()))
+                    .collect(),
+            );
+            let out = body(self);
+            for (m, h) in mailboxes.iter().zip(&handles) {
+                m.stop.store(true, Ordering::Release);
+                h.thread().unpark();
+            }
+            let returned: Vec<&'a mut (dyn Task<B> + Send)> = handles
+                .into_iter()
+                .map(|h| h.join().expect("a LET thread panicked"))
+                .collect();
+            (out, reports, returned)
+        });
+        // Collect what the workers finished after the last frame (their views come back).
+        for (j, task) in returned.into_iter().enumerate() {
+            self.table.lets[j].task = Some(task);
+            while let Some(job) = mailboxes[j].to_dispatcher.pop() {
+                self.collect(j, &job);
+                self.lets[j].outstanding = None;
+                self.table.lets[j].view = Some(job.view);
+            }
+        }
+        self.workers = None;
+        (out, reports)
+    }
+
+    /// Takes the schedule trace recorded so far (`None` unless [`Config::trace_frames`] > 0,
+    /// or once taken).
+    pub fn take_trace(&mut self) -> Option<Trace> {
+        let t = self.trace.take()?;
+        let mut groups = vec![GroupInfo {
+            name: "10 Hz chain",
+            period_frames: 1,
+            priority: self.priorities.first().copied().unwrap_or(0),
+            thread: "dispatcher",
+        }];
+        for (j, e) in self.table.lets.iter().enumerate() {
+            let priority = self.priorities.get(j + 1).copied().unwrap_or(0);
+            groups.push(GroupInfo {
+                name: e.spec.name(),
+                period_frames: e.spec.period(),
+                priority,
+                thread: "let",
+            });
+        }
+        Some(t.finish(groups, self.period_ns))
+    }
+
+    /// The SCHED_FIFO priorities: dispatcher, then each LET task (0 = default policy).
+    pub fn priorities(&self) -> &[i32] {
+        &self.priorities
     }
 
     /// The index of the next frame to run.
@@ -345,5 +929,32 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
     /// The clock.
     pub fn clock(&self) -> &C {
         &self.clock
+    }
+}
+
+/// A LET thread: park until a job comes, run it on its view, send it back.
+fn worker<'a, B: ?Sized>(
+    task: &'a mut (dyn Task<B> + Send),
+    mb: &Mailbox<'a, B>,
+    cpu: bool,
+) -> &'a mut (dyn Task<B> + Send) {
+    loop {
+        if let Some(mut job) = mb.to_worker.pop() {
+            let c0 = if cpu { Some(thread_cpu_ns()) } else { None };
+            job.start = mono_ns();
+            job.result = task.run(job.frame, job.view);
+            let mut end = mono_ns();
+            if job.spin_ns > 0 {
+                end = spin_until(end + job.spin_ns);
+            }
+            job.end = end;
+            job.cpu_ns = c0.map(|c| thread_cpu_ns().saturating_sub(c));
+            // Cannot be full: the dispatcher sends one job at a time.
+            let _ = mb.to_dispatcher.push(job);
+        } else if mb.stop.load(Ordering::Acquire) {
+            return task;
+        } else {
+            std::thread::park();
+        }
     }
 }

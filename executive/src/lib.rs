@@ -52,9 +52,11 @@ use core::time::Duration;
 
 pub use clock::{Clock, ClockKind, Lockstep, Monotonic};
 pub use evidence::Counters;
-pub use exec::{Config, CpuTime, Executive, FrameOutcome, OverrunPolicy};
+pub use exec::{
+    Config, CpuTime, Executive, FrameOutcome, Injection, OverrunPolicy, Preemption, UnknownTask,
+};
 pub use report::TimingReport;
-pub use task::{TableError, Task, TaskSpec, TaskTable};
+pub use task::{LetIo, OnError, TableError, Task, TaskError, TaskSpec, TaskTable};
 
 /// The executive's base frame period (100 ms by default, as the paper's T).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -4,7 +4,20 @@
 //! owned by the caller between frames, so data crosses only at frame boundaries (the caller
 //! writes the inputs before a frame and reads the outputs after it). A control law written as a
 //! plain `step(&mut self, input) -> output` becomes a task with a one-line closure adapter,
-//! because every `FnMut(u64, &mut B)` is a `Task<B>`.
+//! because every `FnMut(u64, &mut B)` (returning `()` or `Result<(), TaskError>`) is a
+//! `Task<B>`. A task that cannot produce its output returns a [`TaskError`]; the executive
+//! counts it and applies the task's [`OnError`] policy.
+//!
+//! Two kinds of task:
+//! * *direct* tasks ([`TableBuilder::task`]) run on the caller's bus in the dispatcher thread,
+//!   in rate-monotonic order, each to completion (a cyclic executive);
+//! * *LET* tasks ([`TableBuilder::let_task`]) have logical execution time (Giotto): each owns
+//!   a view of the bus; at its release the executive copies its inputs from the bus into the
+//!   view (`LetIo::sample`), the task runs on the view, and at its deadline, its next release,
+//!   the executive copies its outputs back (`LetIo::publish`), never in between. The data flow
+//!   is then the same whether the task ran at once or was preempted for most of its period:
+//!   on [`crate::Executive::run_preemptive`] each LET task runs on its own thread at a
+//!   rate-monotonic priority below the dispatcher's.
 //!
 //! The table is a `heapless::Vec` of capacity `N`: it is validated once in
 //! [`TableBuilder::build`] (non-empty, non-zero periods, offsets inside their period, harmonic
@@ -15,17 +28,69 @@
 use core::fmt;
 use core::time::Duration;
 
+/// Why a release of a task produced no output (static text: reporting it never allocates).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TaskError(pub &'static str);
+
+/// What the executive does when a task returns a [`TaskError`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnError {
+    /// Count it; a LET task's output of that release is not published (its consumers keep
+    /// the previous one); a direct task's contract is to leave its outputs untouched.
+    #[default]
+    Skip,
+    /// Count it and latch safe mode: every later [`crate::FrameOutcome`] says so, and the
+    /// caller commands its safe state.
+    SafeMode,
+}
+
+/// What a task's `run` may return: `()` (infallible) or `Result<(), TaskError>`.
+pub trait TaskResult {
+    /// As a result.
+    fn into_result(self) -> Result<(), TaskError>;
+}
+
+impl TaskResult for () {
+    fn into_result(self) -> Result<(), TaskError> {
+        Ok(())
+    }
+}
+
+impl TaskResult for Result<(), TaskError> {
+    fn into_result(self) -> Result<(), TaskError> {
+        self
+    }
+}
+
 /// One schedulable unit. `frame` is the index of the frame the task is released in.
 pub trait Task<B: ?Sized = ()> {
     /// Runs one release of the task. Must not block; should not allocate.
-    fn run(&mut self, frame: u64, bus: &mut B);
+    fn run(&mut self, frame: u64, bus: &mut B) -> Result<(), TaskError>;
 }
 
-impl<B: ?Sized, F: FnMut(u64, &mut B)> Task<B> for F {
-    fn run(&mut self, frame: u64, bus: &mut B) {
-        self(frame, bus)
+impl<B: ?Sized, R: TaskResult, F: FnMut(u64, &mut B) -> R> Task<B> for F {
+    fn run(&mut self, frame: u64, bus: &mut B) -> Result<(), TaskError> {
+        self(frame, bus).into_result()
     }
 }
+
+/// The inputs and outputs of a LET task: `sample(task, view, bus)` copies what the task
+/// reads from the bus into its view at the release; `publish(task, bus, view)` copies what it
+/// writes from its view to the bus at its deadline. Plain functions: no state, no allocation.
+pub struct LetIo<B: ?Sized> {
+    /// Inputs at the release.
+    pub sample: fn(&'static str, &mut B, &B),
+    /// Outputs at the deadline.
+    pub publish: fn(&'static str, &mut B, &B),
+}
+
+impl<B: ?Sized> Clone for LetIo<B> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<B: ?Sized> Copy for LetIo<B> {}
 
 /// Static description of a task: name, period and offset in frames, execution-time budget.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,6 +99,7 @@ pub struct TaskSpec {
     period: u32,
     offset: u32,
     budget: Duration,
+    on_error: OnError,
 }
 
 impl TaskSpec {
@@ -44,7 +110,19 @@ impl TaskSpec {
             period,
             offset: 0,
             budget: Duration::MAX,
+            on_error: OnError::Skip,
         }
+    }
+
+    /// The reaction to a [`TaskError`] (default: skip).
+    pub const fn on_error(mut self, policy: OnError) -> Self {
+        self.on_error = policy;
+        self
+    }
+
+    /// The reaction to a [`TaskError`].
+    pub fn error_policy(&self) -> OnError {
+        self.on_error
     }
 
     /// Released in the frames `k` with `k % period == offset` (checked: `offset < period`).
@@ -137,6 +215,9 @@ pub enum TableError {
         /// The name.
         task: &'static str,
     },
+    /// A table needs a direct task: the dispatcher's frame is what the caller steps.
+    #[error("task table has only LET tasks: declare at least one direct task")]
+    NoDirectTask,
 }
 
 pub(crate) struct Entry<'a, B: ?Sized> {
@@ -145,9 +226,21 @@ pub(crate) struct Entry<'a, B: ?Sized> {
     pub(crate) task: &'a mut dyn Task<B>,
 }
 
-/// The validated task table, in rate-monotonic priority order (index 0 = highest priority).
+pub(crate) struct LetEntry<'a, B: ?Sized> {
+    pub(crate) spec: TaskSpec,
+    pub(crate) declared: usize,
+    /// `None` while lent to its worker thread.
+    pub(crate) task: Option<&'a mut (dyn Task<B> + Send)>,
+    /// `None` while a job holds it.
+    pub(crate) view: Option<&'a mut B>,
+    pub(crate) io: LetIo<B>,
+}
+
+/// The validated task table: direct tasks in rate-monotonic priority order (index 0 =
+/// highest priority), then the LET tasks in rate-monotonic order.
 pub struct TaskTable<'a, B: ?Sized, const N: usize> {
     pub(crate) entries: heapless::Vec<Entry<'a, B>, N>,
+    pub(crate) lets: heapless::Vec<LetEntry<'a, B>, N>,
 }
 
 impl<B: ?Sized, const N: usize> fmt::Debug for TaskTable<'_, B, N> {
@@ -161,24 +254,38 @@ impl<'a, B: ?Sized, const N: usize> TaskTable<'a, B, N> {
     pub fn builder() -> TableBuilder<'a, B, N> {
         TableBuilder {
             entries: heapless::Vec::new(),
+            lets: heapless::Vec::new(),
             declared: 0,
             overflow: None,
         }
     }
 
-    /// The specs in priority order (first = highest priority).
+    /// The specs in evidence order: direct tasks by priority, then LET tasks by priority.
     pub fn specs(&self) -> impl Iterator<Item = &TaskSpec> + use<'_, 'a, B, N> {
-        self.entries.iter().map(|e| &e.spec)
+        self.entries
+            .iter()
+            .map(|e| &e.spec)
+            .chain(self.lets.iter().map(|e| &e.spec))
     }
 
-    /// Names in priority order.
+    /// Names in priority order (direct tasks; see [`Self::specs`] for all).
     pub fn priority_order(&self) -> heapless::Vec<&'static str, N> {
         self.entries.iter().map(|e| e.spec.name).collect()
     }
 
-    /// Number of tasks.
+    /// Number of tasks, direct and LET.
     pub fn len(&self) -> usize {
+        self.entries.len() + self.lets.len()
+    }
+
+    /// Number of direct tasks (the first `direct_len` entries of [`Self::specs`]).
+    pub fn direct_len(&self) -> usize {
         self.entries.len()
+    }
+
+    /// Whether the task at evidence index `i` has logical execution time.
+    pub fn is_let(&self, i: usize) -> bool {
+        i >= self.entries.len()
     }
 
     /// Always false: an empty table is refused.
@@ -188,17 +295,14 @@ impl<'a, B: ?Sized, const N: usize> TaskTable<'a, B, N> {
 
     /// The longest period: the hyperperiod of a harmonic set, in frames.
     pub fn hyperperiod(&self) -> u32 {
-        self.entries
-            .iter()
-            .map(|e| e.spec.period)
-            .max()
-            .unwrap_or(1)
+        self.specs().map(|s| s.period).max().unwrap_or(1)
     }
 }
 
 /// Collects tasks for a [`TaskTable`]; errors are reported by [`TableBuilder::build`].
 pub struct TableBuilder<'a, B: ?Sized, const N: usize> {
     entries: heapless::Vec<Entry<'a, B>, N>,
+    lets: heapless::Vec<LetEntry<'a, B>, N>,
     declared: usize,
     overflow: Option<&'static str>,
 }
@@ -212,7 +316,34 @@ impl<'a, B: ?Sized, const N: usize> TableBuilder<'a, B, N> {
             task,
         };
         self.declared += 1;
-        if self.entries.push(entry).is_err() && self.overflow.is_none() {
+        if (self.entries.len() + self.lets.len() >= N || self.entries.push(entry).is_err())
+            && self.overflow.is_none()
+        {
+            self.overflow = Some(spec.name);
+        }
+        self
+    }
+
+    /// Declares a task with logical execution time on its own `view` of the bus (see the
+    /// module doc); `Send` so that it can run on its own thread.
+    pub fn let_task<T: Task<B> + Send + 'a>(
+        mut self,
+        spec: TaskSpec,
+        task: &'a mut T,
+        view: &'a mut B,
+        io: LetIo<B>,
+    ) -> Self {
+        let entry = LetEntry {
+            spec,
+            declared: self.declared,
+            task: Some(task),
+            view: Some(view),
+            io,
+        };
+        self.declared += 1;
+        if (self.entries.len() + self.lets.len() >= N || self.lets.push(entry).is_err())
+            && self.overflow.is_none()
+        {
             self.overflow = Some(spec.name);
         }
         self
@@ -227,12 +358,26 @@ impl<'a, B: ?Sized, const N: usize> TableBuilder<'a, B, N> {
                 task,
             });
         }
-        let mut entries = self.entries;
+        let (mut entries, mut lets) = (self.entries, self.lets);
         if entries.is_empty() {
-            return Err(TableError::Empty);
+            return Err(if lets.is_empty() {
+                TableError::Empty
+            } else {
+                TableError::NoDirectTask
+            });
         }
-        for (i, e) in entries.iter().enumerate() {
-            let s = e.spec;
+        // All specs in declaration order, for the checks.
+        let mut all: heapless::Vec<(usize, TaskSpec), N> = heapless::Vec::new();
+        for (d, s) in entries
+            .iter()
+            .map(|e| (e.declared, e.spec))
+            .chain(lets.iter().map(|e| (e.declared, e.spec)))
+        {
+            // Cannot fail: at most N entries were accepted.
+            let _ = all.push((d, s));
+        }
+        all.sort_unstable_by_key(|(d, _)| *d);
+        for (i, (_, s)) in all.iter().enumerate() {
             if s.period == 0 {
                 return Err(TableError::ZeroPeriod { task: s.name });
             }
@@ -243,8 +388,7 @@ impl<'a, B: ?Sized, const N: usize> TableBuilder<'a, B, N> {
                     period: s.period,
                 });
             }
-            for earlier in &entries[..i] {
-                let o = earlier.spec;
+            for (_, o) in &all[..i] {
                 if o.name == s.name {
                     return Err(TableError::DuplicateName { task: s.name });
                 }
@@ -259,16 +403,29 @@ impl<'a, B: ?Sized, const N: usize> TableBuilder<'a, B, N> {
                 }
             }
         }
-        // Insertion sort (stable, in place, no allocation): N is small.
-        let key = |e: &Entry<'a, B>| (e.spec.period, e.declared);
+        // Insertion sorts (stable, in place, no allocation): N is small.
+        let key = |s: &TaskSpec, d: usize| (s.period, d);
         for i in 1..entries.len() {
             let mut j = i;
-            while j > 0 && key(&entries[j - 1]) > key(&entries[j]) {
+            while j > 0
+                && key(&entries[j - 1].spec, entries[j - 1].declared)
+                    > key(&entries[j].spec, entries[j].declared)
+            {
                 entries.swap(j - 1, j);
                 j -= 1;
             }
         }
-        Ok(TaskTable { entries })
+        for i in 1..lets.len() {
+            let mut j = i;
+            while j > 0
+                && key(&lets[j - 1].spec, lets[j - 1].declared)
+                    > key(&lets[j].spec, lets[j].declared)
+            {
+                lets.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        Ok(TaskTable { entries, lets })
     }
 }
 
@@ -277,6 +434,46 @@ mod tests {
     use super::*;
 
     fn noop(_: u64, _: &mut ()) {}
+
+    #[test]
+    fn let_tasks_follow_the_direct_ones_and_are_validated_together() {
+        let io = LetIo::<u32> {
+            sample: |_, v, b| *v = *b,
+            publish: |_, b, v| *b = *v,
+        };
+        let (mut a, mut b, mut c) = (
+            |_: u64, _: &mut u32| {},
+            |_: u64, _: &mut u32| {},
+            |_: u64, _: &mut u32| {},
+        );
+        let (mut v1, mut v2, mut v3) = (0u32, 0u32, 0u32);
+        {
+            let t = TaskTable::<u32, 4>::builder()
+                .let_task(TaskSpec::new("slow", 10).offset(3), &mut a, &mut v1, io)
+                .task(TaskSpec::new("fast", 1), &mut b)
+                .build()
+                .unwrap();
+            let names: Vec<_> = t.specs().map(|s| s.name()).collect();
+            assert_eq!(names, ["fast", "slow"]);
+            assert!(t.is_let(1) && !t.is_let(0) && t.direct_len() == 1);
+        }
+        {
+            let err = TaskTable::<u32, 4>::builder()
+                .task(TaskSpec::new("fast", 2), &mut c)
+                .let_task(TaskSpec::new("slow", 3), &mut a, &mut v2, io)
+                .build()
+                .unwrap_err();
+            assert!(
+                matches!(err, TableError::NonHarmonic { task: "slow", .. }),
+                "{err}"
+            );
+        }
+        let err = TaskTable::<u32, 4>::builder()
+            .let_task(TaskSpec::new("slow", 10), &mut b, &mut v3, io)
+            .build()
+            .unwrap_err();
+        assert_eq!(err, TableError::NoDirectTask);
+    }
 
     #[test]
     fn rate_monotonic_order_shorter_period_first_ties_by_declaration() {

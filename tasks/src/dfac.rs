@@ -1,21 +1,32 @@
-//! The DFAC: one frame from a [`SensorFrame`] to a [`CommandFrame`] (paper sections IV-V).
+//! The DFAC as a task set (paper sections IV-V): plain structs, each with its own inputs and
+//! outputs on the [`Bus`], declared with their rate in one [`SCHEDULE`] table.
 //!
-//! Order within the frame (ARCHITECTURE.md data flow): input hygiene -> ML3 orbit and LORF
-//! reference -> ML1 (six gradiometer axes) -> ML2 (three attitude axes) -> attitude law
-//! (eq. 26) -> drag-free law (eq. 25) -> MTA allocation -> embedded-model updates with the
-//! commands actually applied.
+//! The 10 Hz chain, in precedence order (ARCHITECTURE.md data flow): input hygiene -> ML3
+//! propagation and the LORF reference -> ML1, one task per gradiometer axis (6) -> ML2 (three
+//! attitude axes, with the acquisition) -> attitude law (eq. 26) -> drag-free law (eq. 25, the
+//! ITA) -> MTA allocation -> command output. The ML3 GPS correction is a task of period 10
+//! frames with logical execution time: it reads the latest accepted fix at its release and
+//! its corrected state becomes visible at its deadline (its next release), where the
+//! propagation adopts it (see [`crate::ml3::Ml3Correction`]).
+//!
+//! Embedded-model feedback crosses frames: the allocation publishes what was actually
+//! commanded ([`Applied`]); ML1 and ML2 update their models with it at the start of the next
+//! frame, before their measurement law. That is the same sequence of operations as "measure,
+//! command, update" in one frame, so no state is read twice or skipped.
 //!
 //! No heap, no panics on any input: every measurement is checked (finite, in range) and a
-//! rejected one is replaced by the model's prediction for that frame, counted and flagged.
+//! rejected one is replaced by the model's prediction for that frame, counted and flagged. A
+//! task that cannot produce its output returns a [`Fault`]; the executive applies the task's
+//! declared [`OnFault`] policy.
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
 use crate::acquisition::{Acquisition, AcquisitionError, AcquisitionSets, Phase};
-use crate::allocation::{AllocationError, Allocator, Demand};
+use crate::allocation::{Allocation, AllocationError, Allocator, Demand};
 use crate::gains::{AttitudeGains, EigenvalueSets, GainError, Gains};
 use crate::ml1::Ml1Axis;
 use crate::ml2::Ml2Axis;
-use crate::ml3::{lorf, Ml3};
+use crate::ml3::{lorf, Correction, Fix, Ml3Correction, Ml3Propagation, Pv};
 use dfac_ipc::{mode, sensor_valid, CommandFrame, SensorFrame, N_MTA};
 
 /// Health flags of [`CommandFrame::health`].
@@ -58,6 +69,9 @@ pub struct Nominal {
     pub t: f64,
     /// GPS output period, s (the ML3 step).
     pub gps_period: f64,
+    /// GPS delivery latency, s (the receiver's interface: where in the GPS period the fix
+    /// arrives, which sets the ML3 correction's release offset).
+    pub gps_latency: f64,
     /// Mass, kg.
     pub mass: f64,
     /// Principal inertias (the embedded model uses the diagonal), kg m^2.
@@ -102,6 +116,9 @@ pub enum DfacError {
     /// The acquisition schedule is refused.
     #[error(transparent)]
     Acquisition(#[from] AcquisitionError),
+    /// The ML3 correction's period does not fit its ring of states.
+    #[error("ML3 correction period {0} frames: with the GPS latency it must fit in the ring of 64 frame states")]
+    CorrectionPeriod(u32),
     /// A nominal parameter is not finite and positive.
     #[error("dfac nominal parameter {name} = {value} must be finite and > 0")]
     Nominal {
@@ -151,170 +168,212 @@ const V_MAX: f64 = 9.0e3;
 /// GPS silence after which the reference is flagged as lost, frames (30 s at 10 Hz).
 const GPS_TIMEOUT_FRAMES: u64 = 300;
 
-/// The DFAC flight software state.
+/// What a task returns when it cannot produce its output in this release (static text: no
+/// allocation). The executive counts it and applies the task's [`OnFault`] policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fault(pub &'static str);
+
+/// The declared reaction to a task's [`Fault`] (carried out by the executive).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnFault {
+    /// The release's output is not published; consumers see the previous one, which they
+    /// recognise as old (e.g. the ML3 correction's frame stamp).
+    Skip,
+    /// Safe mode from this frame: the caller commands [`Bus::safe`].
+    SafeMode,
+}
+
+/// One row of the schedule table: what the executive needs to run a task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TaskDecl {
+    /// Task name (the evidence, the report and `--overrun` use it).
+    pub name: &'static str,
+    /// Period in frames.
+    pub period: u32,
+    /// Release offset in frames (`< period`).
+    pub offset: u32,
+    /// Execution-time budget, ns (from this host's measured maxima with margin: see
+    /// BENCHMARKS.md; a violation is counted, not fatal).
+    pub budget_ns: u64,
+    /// Reaction to a fault.
+    pub on_fault: OnFault,
+    /// Logical execution time: inputs sampled at the release ([`Bus::sample`]), outputs
+    /// published at the next release ([`Bus::publish`]); may be preempted by faster tasks.
+    /// Otherwise the task runs in the 10 Hz chain in precedence order on the live bus.
+    pub let_io: bool,
+}
+
+/// Task names, as in the schedule table.
+pub mod names {
+    /// Input hygiene.
+    pub const HYGIENE: &str = "hygiene";
+    /// ML3 propagation and the LORF reference (10 Hz).
+    pub const ML3_PROPAGATION: &str = "ml3_propagation";
+    /// ML1 per gradiometer axis: linear x, y, z then angular x, y, z.
+    pub const ML1: [&str; 6] = [
+        "ml1_lin_x",
+        "ml1_lin_y",
+        "ml1_lin_z",
+        "ml1_ang_x",
+        "ml1_ang_y",
+        "ml1_ang_z",
+    ];
+    /// ML2, three attitude axes, with the acquisition.
+    pub const ML2: &str = "ml2";
+    /// Attitude law, eq. 26.
+    pub const ATTITUDE_LAW: &str = "attitude_law";
+    /// Drag-free law, eq. 25 (the ITA command).
+    pub const DRAG_FREE_LAW: &str = "drag_free_law";
+    /// MTA allocation.
+    pub const ALLOCATION: &str = "allocation";
+    /// Command output.
+    pub const OUTPUT: &str = "output";
+    /// ML3 GPS correction (1 Hz, LET).
+    pub const ML3_CORRECTION: &str = "ml3_correction";
+}
+
+/// Number of tasks of the DFAC.
+pub const N_TASKS: usize = 14;
+
+/// The accepted measurements of this frame (input hygiene -> ML1, ML2).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Measurements {
+    /// Gradiometer linear acceleration, m/s^2 (`None`: absent or rejected).
+    pub grad_linear: Option<[f64; 3]>,
+    /// Gradiometer angular acceleration, rad/s^2.
+    pub grad_angular: Option<[f64; 3]>,
+    /// Star-tracker attitude, J2000 to body.
+    pub stu: Option<UnitQuaternion<f64>>,
+}
+
+/// The LORF reference of this frame (ML3 propagation -> ML2, attitude law).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    /// LORF-to-J2000 matrix.
+    pub r_o: Matrix3<f64>,
+    /// LORF rotation rate about j_O, rad/s.
+    pub w_l: f64,
+    /// Its derivative, rad/s^2.
+    pub w_l_dot: f64,
+}
+
+/// ML2's estimates after its measurement law (ML2 -> attitude law, allocation, output).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AttitudeEstimate {
+    /// ML2 is running (a reference and a first attitude measurement were there).
+    pub active: bool,
+    /// Predicted attitude per axis, rad.
+    pub q: [f64; 3],
+    /// Predicted rate with respect to LORF, rad/s.
+    pub rate: [f64; 3],
+    /// Drift state of d_q, rad/s^2.
+    pub drift: [f64; 3],
+    /// Known inputs of the rate chains (orbit-rate coupling, LORF acceleration), rad/s^2.
+    pub kin: [f64; 3],
+    /// The fine attitude-law gains are in force (no acquisition, or after the handover).
+    pub fine: bool,
+    /// Acquisition: the fast loops control.
+    pub acquiring: bool,
+    /// Acquisition: the fine ML2 runs in the shadow.
+    pub shadow: bool,
+}
+
+/// The ITA command of this frame (drag-free law -> allocation, output).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ItaCommand {
+    /// Thrust, N, as the actuator applies it (range, slew, resolution).
+    pub thrust: f64,
+}
+
+/// What was actually commanded, in the embedded model's units (allocation -> ML1, ML2 of the
+/// next frame).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Applied {
+    /// Linear acceleration per axis, m/s^2.
+    pub linear: [f64; 3],
+    /// Angular acceleration per axis, rad/s^2.
+    pub angular: [f64; 3],
+    /// Attitude-chain input per axis: the delivered angular acceleration plus what the
+    /// drag-free loop cancelled, rad/s^2.
+    pub attitude: [f64; 3],
+    /// The known inputs ML2 used this frame.
+    pub kin: [f64; 3],
+}
+
+/// The channels between the DFAC tasks: one field per channel, each written by one task.
+/// The caller writes `sensors` before a frame and reads `command` (or `safe`) after it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Bus {
+    /// External input: this frame's sensor frame.
+    pub sensors: SensorFrame,
+    /// Hygiene: accepted measurements.
+    pub measurements: Measurements,
+    /// Hygiene: the latest accepted GPS fix (a latch; read by the ML3 correction at release).
+    pub fix: Option<Fix>,
+    /// ML3 correction (published at its deadline): the corrected state for a frame.
+    pub correction: Option<Correction>,
+    /// ML3 propagation: the LORF reference (`None` until a first correction).
+    pub reference: Option<Reference>,
+    /// ML1: linear disturbance estimates for the coming frame, m/s^2.
+    pub d_linear: [f64; 3],
+    /// ML1: angular disturbance estimates, rad/s^2.
+    pub d_angular: [f64; 3],
+    /// ML2: attitude estimates.
+    pub attitude: AttitudeEstimate,
+    /// Attitude law: commanded attitude acceleration C_q per axis, rad/s^2.
+    pub c_q: [f64; 3],
+    /// Drag-free law: the ITA command.
+    pub ita: ItaCommand,
+    /// Allocation: MTA thrusts, N.
+    pub mta: [f64; N_MTA],
+    /// Allocation: what was applied (`None` before the first frame's allocation).
+    pub applied: Option<Applied>,
+    /// Health flags of this frame, each task adding its own ([`health`]).
+    pub health: u32,
+    /// Output: this frame's command.
+    pub command: CommandFrame,
+    /// Output: the safe-mode command for this frame (ITA held at the last good thrust, MTAs
+    /// zero), for the caller when a task's fault calls for safe mode.
+    pub safe: CommandFrame,
+}
+
+impl Bus {
+    /// LET input of `task`, copied into its view at its release.
+    pub fn sample(task: &str, view: &mut Bus, published: &Bus) {
+        if task == names::ML3_CORRECTION {
+            view.fix = published.fix;
+        }
+    }
+
+    /// LET output of `task`, copied from its view at its deadline.
+    pub fn publish(task: &str, published: &mut Bus, view: &Bus) {
+        if task == names::ML3_CORRECTION {
+            published.correction = view.correction;
+        }
+    }
+}
+
+/// A DFAC task: one release on the bus (or on its LET view).
+pub trait DfacTask {
+    /// Runs release `frame`.
+    fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault>;
+}
+
+/// Input hygiene: every measurement checked (finite, in range, GPS latency), the accepted
+/// ones on the bus, the rejected ones counted and flagged.
 #[derive(Clone, Debug)]
-pub struct Dfac {
-    nominal: Nominal,
-    gains: Gains,
-    alloc: Allocator,
-    ml1_lin: [Ml1Axis; 3],
-    ml1_ang: [Ml1Axis; 3],
-    ml2: Option<[Ml2Axis; 3]>,
-    /// Start-up on fast attitude loops (`None`: fine pointing from the start).
-    acquisition: Option<Acquisition>,
-    /// Attitude-law gains in force.
-    attitude: AttitudeGains,
-    ml3: Ml3,
-    ita_last: Option<f64>,
-    /// Last command, returned as-is if ever a non-finite value appears (it cannot: defence).
-    last_good: CommandFrame,
+pub struct Hygiene {
+    t: f64,
     last_gps_frame: Option<u64>,
     stu_unit: Option<u32>,
     counters: Counters,
 }
 
-fn positive(name: &'static str, value: f64) -> Result<(), DfacError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(DfacError::Nominal { name, value })
-    }
-}
-
-#[inline]
-fn finite3(v: &[f64; 3], max: f64) -> bool {
-    v.iter().all(|x| x.is_finite() && x.abs() <= max)
-}
-
-impl Dfac {
-    /// Build from a configuration: gains from eigenvalues (checked), allocator (checked).
-    pub fn new(cfg: &DfacConfig) -> Result<Self, DfacError> {
-        let n = cfg.nominal;
-        positive("t", n.t)?;
-        positive("gps_period", n.gps_period)?;
-        positive("mass", n.mass)?;
-        for i in n.inertia {
-            positive("inertia", i)?;
-        }
-        positive("ita_range[1]", n.ita_range[1])?;
-        // The ITA must push along track: B_tx > 0 (a believed tilt below 90 deg).
-        positive("b_ita[0]", n.b_ita[0])?;
-        if !n.b_ita.iter().all(|x| x.is_finite()) {
-            return Err(DfacError::Nominal {
-                name: "b_ita",
-                value: f64::NAN,
-            });
-        }
-        positive("ita_slew", n.ita_slew)?;
-        // ita_command quantises inside the range: it must hold a resolution step.
-        if n.ita_resolution > 0.0 {
-            let r = n.ita_resolution;
-            if libm::floor(n.ita_range[1] / r) < libm::ceil(n.ita_range[0] / r) {
-                return Err(DfacError::Nominal {
-                    name: "ita_range (narrower than one resolution step)",
-                    value: n.ita_range[1] - n.ita_range[0],
-                });
-            }
-        }
-        let gains = Gains::new(&cfg.eigenvalues, n.t, n.gps_period)?;
-        let alloc = Allocator::new(n.b_mta, n.mta_max)?;
-        let acquisition = match &cfg.acquisition {
-            Some(a) => Some(Acquisition::new(a, gains.ml2, n.t)?),
-            None => None,
-        };
-        let attitude = acquisition
-            .as_ref()
-            .map_or(gains.attitude, |a| a.attitude_gains());
-        Ok(Self {
-            nominal: n,
-            gains,
-            alloc,
-            ml1_lin: [Ml1Axis::new(gains.ml1_linear); 3],
-            ml1_ang: [Ml1Axis::new(gains.ml1_angular); 3],
-            ml2: None,
-            acquisition,
-            attitude,
-            ml3: Ml3::new(gains.ml3, n.t, n.gps_period),
-            ita_last: None,
-            last_good: CommandFrame::default(),
-            last_gps_frame: None,
-            stu_unit: None,
-            counters: Counters::default(),
-        })
-    }
-
-    /// The gains in use.
-    pub fn gains(&self) -> &Gains {
-        &self.gains
-    }
-
-    /// Hygiene and saturation counters.
-    pub fn counters(&self) -> &Counters {
-        &self.counters
-    }
-
-    /// The acquisition (`None` if the scenario starts on the fine sets).
-    pub fn acquisition(&self) -> Option<&Acquisition> {
-        self.acquisition.as_ref()
-    }
-
-    /// Still acquiring (fast attitude loops in control)?
-    fn acquiring(&self) -> bool {
-        self.acquisition
-            .as_ref()
-            .is_some_and(|a| a.phase() != Phase::Fine)
-    }
-
-    /// The orbit estimator (for tests and telemetry).
-    pub fn ml3(&self) -> &Ml3 {
-        &self.ml3
-    }
-
-    /// ITA command for an along-track force demand `f` (N): range, slew and resolution as
-    /// the actuator will apply them, so the embedded model sees the applied thrust.
-    /// Returns (command, saturated, slew-limited).
-    #[inline]
-    fn ita_command(&mut self, f: f64) -> (f64, bool, bool) {
-        let n = &self.nominal;
-        let [lo, hi] = n.ita_range;
-        let ranged = f.clamp(lo, hi);
-        let mut u = ranged;
-        if let Some(last) = self.ita_last {
-            let s = n.ita_slew * n.t;
-            u = u.clamp(last - s, last + s);
-        }
-        let slewed = u != ranged;
-        if n.ita_resolution > 0.0 {
-            // Nearest step that stays inside the range (the range ends need not be steps).
-            let r = n.ita_resolution;
-            let q = libm::round(u / r).clamp(libm::ceil(lo / r), libm::floor(hi / r));
-            u = q * r;
-        }
-        self.ita_last = Some(u);
-        (u, ranged != f, slewed)
-    }
-
-    /// The safe-mode command for frame `frame` at `time`: the ITA holds its last good thrust
-    /// (the drag is still there: switching it off would decay the orbit), the MTAs are zero
-    /// (no attitude control without measurements). Does not change the estimator state.
-    pub fn safe_command(&self, frame: u64, time: f64) -> CommandFrame {
-        CommandFrame {
-            frame,
-            time,
-            ita_thrust: self.last_good.ita_thrust,
-            mta_thrust: [0.0; N_MTA],
-            mode: mode::SAFE,
-            health: 0,
-        }
-    }
-
-    /// One frame.
-    pub fn step(&mut self, s: &SensorFrame) -> CommandFrame {
+impl DfacTask for Hygiene {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let s = &bus.sensors;
         let mut health = 0u32;
-        let t = self.nominal.t;
-
-        // Input hygiene.
-        let grad_lin = if s.valid & sensor_valid::GRAD_LINEAR != 0 {
+        let grad_linear = if s.valid & sensor_valid::GRAD_LINEAR != 0 {
             if finite3(&s.grad_linear, MAX_LINEAR) {
                 Some(s.grad_linear)
             } else {
@@ -325,7 +384,7 @@ impl Dfac {
         } else {
             None
         };
-        let grad_ang = if s.valid & sensor_valid::GRAD_ANGULAR != 0 {
+        let grad_angular = if s.valid & sensor_valid::GRAD_ANGULAR != 0 {
             if finite3(&s.grad_angular, MAX_ANGULAR) {
                 Some(s.grad_angular)
             } else {
@@ -336,20 +395,24 @@ impl Dfac {
         } else {
             None
         };
-        let mut fix = None;
         if s.valid & sensor_valid::GPS != 0 {
             let r = Vector3::from(s.gps_position);
             let v = Vector3::from(s.gps_velocity);
-            let lag = (s.time - s.gps_time) / t;
+            let lag = (s.time - s.gps_time) / self.t;
             let ok = r.iter().chain(v.iter()).all(|x| x.is_finite())
                 && (R_MIN..=R_MAX).contains(&r.norm())
                 && (V_MIN..=V_MAX).contains(&v.norm())
                 && lag.is_finite()
                 && lag > -0.5
-                && lag < (crate::ml3::HISTORY as f64 - 0.5);
+                && lag < (crate::ml3::HISTORY as f64 - 0.5)
+                && libm::round(lag) as u64 <= s.frame;
             if ok {
-                let tag = s.frame.saturating_sub(libm::round(lag) as u64);
-                fix = Some((tag, r, v));
+                bus.fix = Some(Fix {
+                    arrived: s.frame,
+                    tag: s.frame - libm::round(lag) as u64,
+                    pv: Pv { r, v },
+                });
+                self.last_gps_frame = Some(s.frame);
             } else {
                 health |= health::GPS_REJECTED;
                 self.counters.gps_rejected += 1;
@@ -378,20 +441,38 @@ impl Dfac {
             health |= health::STU_SWITCHED;
         }
         self.stu_unit = Some(s.stu_unit);
-
-        // ML3 and the LORF reference.
-        if self.ml3.step(s.frame, fix).is_err() {
-            health |= health::GPS_REJECTED;
-            self.counters.gps_rejected += 1;
-        } else if fix.is_some() {
-            self.last_gps_frame = Some(s.frame);
-        }
         if self
             .last_gps_frame
             .is_some_and(|f| s.frame.saturating_sub(f) > GPS_TIMEOUT_FRAMES)
         {
             health |= health::GPS_LOST;
         }
+        bus.measurements = Measurements {
+            grad_linear,
+            grad_angular,
+            stu,
+        };
+        bus.health = health;
+        Ok(())
+    }
+}
+
+/// ML3 at 10 Hz: the propagated orbit and the LORF reference (eq. 2, 4).
+#[derive(Clone, Debug)]
+pub struct Ml3PropagationTask {
+    ml3: Ml3Propagation,
+}
+
+impl Ml3PropagationTask {
+    /// The estimator (for tests and telemetry).
+    pub fn estimator(&self) -> &Ml3Propagation {
+        &self.ml3
+    }
+}
+
+impl DfacTask for Ml3PropagationTask {
+    fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        self.ml3.step(frame, bus.correction);
         let (r, v) = self.ml3.state();
         // LORF and its rotation rate about j_O, the turn rate of the velocity direction
         // w_L = (v x a) . j_O / v^2 (on a slightly eccentric orbit this differs from omega_O of
@@ -399,7 +480,7 @@ impl Dfac {
         // (v x a_dot) . j_O / v^2 - 2 w_L (v . a) / v^2 with a_dot = (da/dr) v from a central
         // difference of the on-board gravity along v: the reference generator's known inputs to
         // the attitude chains, smooth (no steps at GPS corrections).
-        let reference = self.ml3.ready().then(|| {
+        bus.reference = self.ml3.ready().then(|| {
             let r_o = lorf(&r, &v);
             let j = r_o.column(1).into_owned();
             let a = crate::ml3::gravity_j2(&r) + self.ml3.gravity_residual();
@@ -410,23 +491,98 @@ impl Dfac {
             let v2 = v.norm_squared();
             let w_l = v.cross(&a).dot(&j) / v2;
             let w_l_dot = v.cross(&a_dot).dot(&j) / v2 - 2.0 * w_l * v.dot(&a) / v2;
-            (r_o, w_l, w_l_dot)
+            Reference { r_o, w_l, w_l_dot }
         });
-
-        // ML1: disturbance estimates for the coming frame.
-        let mut d_lin = [0.0; 3];
-        let mut d_ang = [0.0; 3];
-        for c in 0..3 {
-            d_lin[c] = self.ml1_lin[c].measure(grad_lin.map(|g| g[c]));
-            d_ang[c] = self.ml1_ang[c].measure(grad_ang.map(|g| g[c]));
+        if bus.reference.is_none() {
+            bus.health |= health::REFERENCE_NOT_READY;
         }
+        Ok(())
+    }
+}
 
-        // ML2 and the attitude law (eq. 23, 26).
-        let mut c_q = [0.0; 3];
-        let mut kin = [0.0; 3];
-        if let Some((r_o, w_o, w_o_dot)) = reference {
-            let y_q = stu.map(|q| {
-                let m: Matrix3<f64> = r_o.transpose() * q.to_rotation_matrix().into_inner();
+/// ML3 at 1 Hz: the GPS correction, a LET task (see [`Ml3Correction`]).
+#[derive(Clone, Debug)]
+pub struct Ml3CorrectionTask {
+    ml3: Ml3Correction,
+}
+
+impl DfacTask for Ml3CorrectionTask {
+    fn run(&mut self, frame: u64, view: &mut Bus) -> Result<(), Fault> {
+        match self.ml3.release(frame, view.fix) {
+            Ok(c) => {
+                view.correction = c;
+                Ok(())
+            }
+            Err(_) => {
+                view.correction = None;
+                Err(Fault(
+                    "GPS fix older than the ML3 correction's ring of states",
+                ))
+            }
+        }
+    }
+}
+
+/// ML1 of one gradiometer axis (eq. 27-30): the model update with the previous frame's
+/// applied command, then the measurement law on this frame's measurement.
+#[derive(Clone, Copy, Debug)]
+pub struct Ml1Task {
+    axis: Ml1Axis,
+    angular: bool,
+    c: usize,
+}
+
+impl DfacTask for Ml1Task {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let c = self.c;
+        if let Some(a) = &bus.applied {
+            self.axis.update(if self.angular {
+                a.angular[c]
+            } else {
+                a.linear[c]
+            });
+        }
+        let m = &bus.measurements;
+        if self.angular {
+            bus.d_angular[c] = self.axis.measure(m.grad_angular.map(|g| g[c]));
+        } else {
+            bus.d_linear[c] = self.axis.measure(m.grad_linear.map(|g| g[c]));
+        }
+        Ok(())
+    }
+}
+
+/// ML2 (eq. 31-33) on three attitude axes, with the acquisition timeline.
+#[derive(Clone, Debug)]
+pub struct Ml2Task {
+    t: f64,
+    fine_gains: crate::gains::Ml2Gains,
+    ml2: Option<[Ml2Axis; 3]>,
+    acquisition: Option<Acquisition>,
+}
+
+impl Ml2Task {
+    /// The acquisition (`None` if the scenario starts on the fine sets).
+    pub fn acquisition(&self) -> Option<&Acquisition> {
+        self.acquisition.as_ref()
+    }
+}
+
+impl DfacTask for Ml2Task {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        // Embedded-model update with what the previous frame applied, and its known inputs.
+        if let (Some(ml2), Some(a)) = (self.ml2.as_mut(), &bus.applied) {
+            for c in 0..3 {
+                ml2[c].update(a.attitude[c], a.kin[c]);
+            }
+            if let Some(acq) = self.acquisition.as_mut() {
+                acq.update(a.attitude, a.kin);
+            }
+        }
+        let mut est = AttitudeEstimate::default();
+        if let Some(rf) = bus.reference {
+            let y_q = bus.measurements.stu.map(|q| {
+                let m: Matrix3<f64> = rf.r_o.transpose() * q.to_rotation_matrix().into_inner();
                 euler_zyx(&m)
             });
             if self.ml2.is_none() {
@@ -434,7 +590,8 @@ impl Dfac {
                     let g = self
                         .acquisition
                         .as_ref()
-                        .map_or(self.gains.ml2, |a| a.ml2_gains());
+                        .map_or(self.fine_gains, |a| a.ml2_gains());
+                    let t = self.t;
                     self.ml2 = Some(core::array::from_fn(|c| Ml2Axis::new(g, t, q0[c])));
                 }
             } else if let Some(acq) = self.acquisition.as_mut() {
@@ -442,7 +599,6 @@ impl Dfac {
                 // fine ML2, converged, replaces the fast one (see `acquisition`).
                 if let Some(fine) = acq.next_frame() {
                     self.ml2 = Some(fine);
-                    self.attitude = self.gains.attitude;
                 }
             }
             if let Some(ml2) = self.ml2.as_mut() {
@@ -450,43 +606,123 @@ impl Dfac {
                 // Delta omega - omega_O_dot j): roll-yaw coupling at orbit rate and the LORF's
                 // own pitch acceleration on a slightly eccentric orbit.
                 let (rx, rz) = (ml2[0].rate(), ml2[2].rate());
-                kin = [-w_o * rz, -w_o_dot, w_o * rx];
-                let k = self.attitude;
+                est.kin = [-rf.w_l * rz, -rf.w_l_dot, rf.w_l * rx];
+                est.active = true;
                 let mut d_q = [0.0; 3];
                 for c in 0..3 {
-                    // eq. 26 with the drift state of d_q (its white part w0 carries the raw
-                    // star-tracker noise, which would reach the MBW through C_q), and the known
-                    // inputs cancelled like the estimated disturbance.
                     d_q[c] = ml2[c].measure(y_q.map(|y| y[c]));
-                    c_q[c] =
-                        -k.k1 * ml2[c].attitude() - k.k2 * ml2[c].rate() - ml2[c].drift() - kin[c];
+                    est.q[c] = ml2[c].attitude();
+                    est.rate[c] = ml2[c].rate();
+                    est.drift[c] = ml2[c].drift();
                 }
                 if let Some(acq) = self.acquisition.as_mut() {
                     acq.measured(ml2, d_q, y_q);
                 }
             }
-        } else {
-            health |= health::REFERENCE_NOT_READY;
         }
+        let phase = self.acquisition.as_ref().map(|a| a.phase());
+        est.acquiring = phase.is_some_and(|p| p != Phase::Fine);
+        est.shadow = phase == Some(Phase::Shadow);
+        est.fine = !est.acquiring;
+        bus.attitude = est;
+        Ok(())
+    }
+}
 
-        // Drag-free law (eq. 25), forces and torques with the nominal mass and inertia: the ITA
-        // command for the along-track force, B_tx u_t = -d_lx m.
+/// The attitude law (eq. 26) on ML2's estimates.
+#[derive(Clone, Copy, Debug)]
+pub struct AttitudeLawTask {
+    fine: AttitudeGains,
+    acquisition: AttitudeGains,
+}
+
+impl DfacTask for AttitudeLawTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let e = &bus.attitude;
+        let k = if e.fine { self.fine } else { self.acquisition };
+        bus.c_q = if e.active {
+            // eq. 26 with the drift state of d_q (its white part w0 carries the raw
+            // star-tracker noise, which would reach the MBW through C_q), and the known
+            // inputs cancelled like the estimated disturbance.
+            core::array::from_fn(|c| -k.k1 * e.q[c] - k.k2 * e.rate[c] - e.drift[c] - e.kin[c])
+        } else {
+            [0.0; 3]
+        };
+        Ok(())
+    }
+}
+
+/// The drag-free law along track (eq. 25): the ITA command for B_tx u_t = -d_lx m.
+#[derive(Clone, Debug)]
+pub struct DragFreeTask {
+    nominal: Nominal,
+    ita_last: Option<f64>,
+    counters: Counters,
+}
+
+impl DragFreeTask {
+    /// ITA command for an along-track force demand `f` (N): range, slew and resolution as
+    /// the actuator will apply them, so the embedded model sees the applied thrust.
+    /// Returns (command, saturated, slew-limited).
+    #[inline]
+    fn ita_command(&mut self, f: f64) -> (f64, bool, bool) {
+        let n = &self.nominal;
+        let [lo, hi] = n.ita_range;
+        let ranged = f.clamp(lo, hi);
+        let mut u = ranged;
+        if let Some(last) = self.ita_last {
+            let s = n.ita_slew * n.t;
+            u = u.clamp(last - s, last + s);
+        }
+        let slewed = u != ranged;
+        if n.ita_resolution > 0.0 {
+            // Nearest step that stays inside the range (the range ends need not be steps).
+            let r = n.ita_resolution;
+            let q = libm::round(u / r).clamp(libm::ceil(lo / r), libm::floor(hi / r));
+            u = q * r;
+        }
+        self.ita_last = Some(u);
+        (u, ranged != f, slewed)
+    }
+}
+
+impl DfacTask for DragFreeTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
         let n = self.nominal;
-        let b_t = n.b_ita;
-        let demand_t = -d_lin[0] * n.mass / b_t[0];
+        let demand_t = -bus.d_linear[0] * n.mass / n.b_ita[0];
         let (u_t, saturated, slewed) = self.ita_command(demand_t);
         if saturated {
-            health |= health::ITA_SATURATED;
+            bus.health |= health::ITA_SATURATED;
             self.counters.ita_saturated += 1;
             if demand_t > n.ita_range[1] {
                 self.counters.ita_above_range += 1;
             }
         }
         if slewed {
-            health |= health::ITA_SLEW_LIMITED;
+            bus.health |= health::ITA_SLEW_LIMITED;
             self.counters.ita_slew_limited += 1;
         }
-        // The MTAs take the rest, less the ITA's known coupling -B_t,yz u_t, -B_ta u_t.
+        bus.ita = ItaCommand { thrust: u_t };
+        Ok(())
+    }
+}
+
+/// The MTA allocation of the lateral forces and the torques, less the ITA's known coupling,
+/// and the applied accelerations for the embedded models.
+#[derive(Clone, Debug)]
+pub struct AllocationTask {
+    nominal: Nominal,
+    alloc: Allocator,
+    counters: Counters,
+}
+
+impl DfacTask for AllocationTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let n = self.nominal;
+        let b_t = n.b_ita;
+        let (d_lin, d_ang, c_q, u_t) = (bus.d_linear, bus.d_angular, bus.c_q, bus.ita.thrust);
+        // Forces and torques with the nominal mass and inertia; the MTAs take the rest, less
+        // the ITA's known coupling -B_t,yz u_t, -B_ta u_t.
         let demand = Demand::new(
             -d_lin[1] * n.mass - b_t[1] * u_t,
             -d_lin[2] * n.mass - b_t[2] * u_t,
@@ -494,49 +730,56 @@ impl Dfac {
             (c_q[1] - d_ang[1]) * n.inertia[1] - b_t[4] * u_t,
             (c_q[2] - d_ang[2]) * n.inertia[2] - b_t[5] * u_t,
         );
-        let a = self.alloc.allocate(&demand);
+        let a: Allocation = self.alloc.allocate(&demand);
         if a.force_scale < 1.0 {
-            health |= health::MTA_FORCE_DROPPED;
+            bus.health |= health::MTA_FORCE_DROPPED;
             self.counters.mta_force_dropped += 1;
         }
         if a.torque_scale < 1.0 {
-            health |= health::MTA_TORQUE_SCALED;
+            bus.health |= health::MTA_TORQUE_SCALED;
             self.counters.mta_torque_scaled += 1;
         }
-
-        // Embedded-model updates with what is actually commanded.
         let u_m = SMatrix::<f64, N_MTA, 1>::from_column_slice(&a.thrust);
         let w = self.alloc.matrix() * u_m;
-        let applied_lin = [
+        let linear = [
             b_t[0] * u_t / n.mass,
             (w[0] + b_t[1] * u_t) / n.mass,
             (w[1] + b_t[2] * u_t) / n.mass,
         ];
-        let applied_ang = [
+        let angular = [
             (w[2] + b_t[3] * u_t) / n.inertia[0],
             (w[3] + b_t[4] * u_t) / n.inertia[1],
             (w[4] + b_t[5] * u_t) / n.inertia[2],
         ];
-        for c in 0..3 {
-            self.ml1_lin[c].update(applied_lin[c]);
-            self.ml1_ang[c].update(applied_ang[c]);
-        }
-        if let Some(ml2) = self.ml2.as_mut() {
-            // The attitude chain is driven by the commanded attitude acceleration actually
-            // delivered (what drag-free cancels, d_ang, is not attitude acceleration), plus the
-            // known inputs computed above.
-            let u: [f64; 3] = core::array::from_fn(|c| applied_ang[c] + d_ang[c]);
-            for c in 0..3 {
-                ml2[c].update(u[c], kin[c]);
-            }
-            if let Some(acq) = self.acquisition.as_mut() {
-                acq.update(u, kin);
-            }
-        }
+        // The attitude chain is driven by the commanded attitude acceleration actually
+        // delivered (what drag-free cancels, d_ang, is not attitude acceleration), plus the
+        // known inputs ML2 used.
+        bus.applied = Some(Applied {
+            linear,
+            angular,
+            attitude: core::array::from_fn(|c| angular[c] + d_ang[c]),
+            kin: bus.attitude.kin,
+        });
+        bus.mta = a.thrust;
+        Ok(())
+    }
+}
 
-        let mode = if self.acquiring() {
+/// The command output: the frame's command with its mode and health, and the safe-mode
+/// command beside it. A non-finite command (it cannot happen: defence) is a fault.
+#[derive(Clone, Debug)]
+pub struct OutputTask {
+    last_good: CommandFrame,
+    counters: Counters,
+}
+
+impl DfacTask for OutputTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let s = &bus.sensors;
+        let mut health = bus.health;
+        let mode = if bus.attitude.acquiring {
             health |= health::ACQUISITION;
-            if self.acquisition.as_ref().map(|a| a.phase()) == Some(Phase::Shadow) {
+            if bus.attitude.shadow {
                 health |= health::FINE_SHADOW;
             }
             self.counters.acquisition = self.counters.acquisition.saturating_add(1);
@@ -547,25 +790,273 @@ impl Dfac {
         let cmd = CommandFrame {
             frame: s.frame,
             time: s.time,
-            ita_thrust: u_t,
-            mta_thrust: a.thrust,
+            ita_thrust: bus.ita.thrust,
+            mta_thrust: bus.mta,
             mode,
             health,
         };
         let finite = cmd.ita_thrust.is_finite() && cmd.mta_thrust.iter().all(|x| x.is_finite());
         if finite {
             self.last_good = cmd;
-            cmd
+        }
+        bus.safe = safe_command(&self.last_good, s.frame, s.time);
+        if finite {
+            bus.command = cmd;
+            Ok(())
         } else {
-            CommandFrame {
-                frame: s.frame,
-                time: s.time,
-                mode: mode::SAFE,
-                mta_thrust: [0.0; N_MTA],
-                ..self.last_good
-            }
+            Err(Fault("non-finite command"))
         }
     }
+}
+
+/// The safe-mode command for frame `frame` at `time`: the ITA holds its last good thrust
+/// (the drag is still there: switching it off would decay the orbit), the MTAs are zero (no
+/// attitude control without measurements).
+pub fn safe_command(last_good: &CommandFrame, frame: u64, time: f64) -> CommandFrame {
+    CommandFrame {
+        frame,
+        time,
+        ita_thrust: last_good.ita_thrust,
+        mta_thrust: [0.0; N_MTA],
+        mode: mode::SAFE,
+        health: 0,
+    }
+}
+
+/// The DFAC's tasks, built and checked from one configuration.
+#[derive(Clone, Debug)]
+pub struct DfacTasks {
+    gains: Gains,
+    nominal: Nominal,
+    /// Input hygiene.
+    pub hygiene: Hygiene,
+    /// ML3 propagation and LORF reference.
+    pub ml3_propagation: Ml3PropagationTask,
+    /// ML1, linear x, y, z then angular x, y, z.
+    pub ml1: [Ml1Task; 6],
+    /// ML2 and the acquisition.
+    pub ml2: Ml2Task,
+    /// Attitude law.
+    pub attitude_law: AttitudeLawTask,
+    /// Drag-free law.
+    pub drag_free: DragFreeTask,
+    /// MTA allocation.
+    pub allocation: AllocationTask,
+    /// Command output.
+    pub output: OutputTask,
+    /// ML3 GPS correction (LET).
+    pub ml3_correction: Ml3CorrectionTask,
+}
+
+impl DfacTasks {
+    /// Build from a configuration: gains from eigenvalues (checked), allocator (checked).
+    pub fn new(cfg: &DfacConfig) -> Result<Self, DfacError> {
+        let n = cfg.nominal;
+        positive("t", n.t)?;
+        positive("gps_period", n.gps_period)?;
+        positive("mass", n.mass)?;
+        for i in n.inertia {
+            positive("inertia", i)?;
+        }
+        positive("ita_range[1]", n.ita_range[1])?;
+        // The ITA must push along track: B_tx > 0 (a believed tilt below 90 deg).
+        positive("b_ita[0]", n.b_ita[0])?;
+        if !n.b_ita.iter().all(|x| x.is_finite()) {
+            return Err(DfacError::Nominal {
+                name: "b_ita",
+                value: f64::NAN,
+            });
+        }
+        positive("ita_slew", n.ita_slew)?;
+        if !(n.gps_latency.is_finite() && n.gps_latency >= 0.0 && n.gps_latency < n.gps_period) {
+            return Err(DfacError::Nominal {
+                name: "gps_latency (must be >= 0 and < gps_period)",
+                value: n.gps_latency,
+            });
+        }
+        // ita_command quantises inside the range: it must hold a resolution step.
+        if n.ita_resolution > 0.0 {
+            let r = n.ita_resolution;
+            if libm::floor(n.ita_range[1] / r) < libm::ceil(n.ita_range[0] / r) {
+                return Err(DfacError::Nominal {
+                    name: "ita_range (narrower than one resolution step)",
+                    value: n.ita_range[1] - n.ita_range[0],
+                });
+            }
+        }
+        let gains = Gains::new(&cfg.eigenvalues, n.t, n.gps_period)?;
+        let alloc = Allocator::new(n.b_mta, n.mta_max)?;
+        let acquisition = match &cfg.acquisition {
+            Some(a) => Some(Acquisition::new(a, gains.ml2, n.t)?),
+            None => None,
+        };
+        let acq_attitude = acquisition
+            .as_ref()
+            .map_or(gains.attitude, |a| a.attitude_gains());
+        let (period, _) = correction_release(&n);
+        let ml3_correction = Ml3Correction::new(gains.ml3, n.t, n.gps_period, period)
+            .map_err(|_| DfacError::CorrectionPeriod(period))?;
+        let ml1 = core::array::from_fn(|i| Ml1Task {
+            axis: Ml1Axis::new(if i < 3 {
+                gains.ml1_linear
+            } else {
+                gains.ml1_angular
+            }),
+            angular: i >= 3,
+            c: i % 3,
+        });
+        Ok(Self {
+            gains,
+            nominal: n,
+            hygiene: Hygiene {
+                t: n.t,
+                last_gps_frame: None,
+                stu_unit: None,
+                counters: Counters::default(),
+            },
+            ml3_propagation: Ml3PropagationTask {
+                ml3: Ml3Propagation::new(n.t),
+            },
+            ml1,
+            ml2: Ml2Task {
+                t: n.t,
+                fine_gains: gains.ml2,
+                ml2: None,
+                acquisition,
+            },
+            attitude_law: AttitudeLawTask {
+                fine: gains.attitude,
+                acquisition: acq_attitude,
+            },
+            drag_free: DragFreeTask {
+                nominal: n,
+                ita_last: None,
+                counters: Counters::default(),
+            },
+            allocation: AllocationTask {
+                nominal: n,
+                alloc,
+                counters: Counters::default(),
+            },
+            output: OutputTask {
+                last_good: CommandFrame::default(),
+                counters: Counters::default(),
+            },
+            ml3_correction: Ml3CorrectionTask {
+                ml3: ml3_correction,
+            },
+        })
+    }
+
+    /// The gains in use.
+    pub fn gains(&self) -> &Gains {
+        &self.gains
+    }
+
+    /// The acquisition (`None` if the scenario starts on the fine sets).
+    pub fn acquisition(&self) -> Option<&Acquisition> {
+        self.ml2.acquisition()
+    }
+
+    /// Hygiene and saturation counters, gathered from the tasks that keep them.
+    pub fn counters(&self) -> Counters {
+        let (h, d, a, o) = (
+            &self.hygiene.counters,
+            &self.drag_free.counters,
+            &self.allocation.counters,
+            &self.output.counters,
+        );
+        Counters {
+            grad_linear_rejected: h.grad_linear_rejected,
+            grad_angular_rejected: h.grad_angular_rejected,
+            gps_rejected: h.gps_rejected,
+            stu_rejected: h.stu_rejected,
+            stu_missing: h.stu_missing,
+            ita_saturated: d.ita_saturated,
+            ita_above_range: d.ita_above_range,
+            ita_slew_limited: d.ita_slew_limited,
+            mta_force_dropped: a.mta_force_dropped,
+            mta_torque_scaled: a.mta_torque_scaled,
+            acquisition: o.acquisition,
+        }
+    }
+
+    /// The schedule table: every task with its period, offset, budget and fault policy, in
+    /// precedence order (the 10 Hz chain, then the LET correction).
+    pub fn schedule(&self) -> [TaskDecl; N_TASKS] {
+        schedule(&self.nominal)
+    }
+
+    /// The tasks with their rows of the schedule table, in the table's order.
+    pub fn table(&mut self) -> [(TaskDecl, &mut dyn DfacTask); N_TASKS] {
+        let s = self.schedule();
+        let [l0, l1, l2, a0, a1, a2] = &mut self.ml1;
+        [
+            (s[0], &mut self.hygiene as &mut dyn DfacTask),
+            (s[1], &mut self.ml3_propagation),
+            (s[2], l0),
+            (s[3], l1),
+            (s[4], l2),
+            (s[5], a0),
+            (s[6], a1),
+            (s[7], a2),
+            (s[8], &mut self.ml2),
+            (s[9], &mut self.attitude_law),
+            (s[10], &mut self.drag_free),
+            (s[11], &mut self.allocation),
+            (s[12], &mut self.output),
+            (s[13], &mut self.ml3_correction),
+        ]
+    }
+}
+
+/// The ML3 correction's period (the GPS period in frames) and offset: one frame after the
+/// receiver delivers its fix (its latency in frames), so the fix the hygiene accepted is on
+/// the bus at the release.
+pub fn correction_release(n: &Nominal) -> (u32, u32) {
+    let frames = |s: f64| libm::round(s / n.t).clamp(1.0, 1e6) as u32;
+    let period = frames(n.gps_period);
+    let latency = libm::round(n.gps_latency / n.t).clamp(0.0, 1e6) as u32;
+    (period, (latency + 1) % period)
+}
+
+/// The DFAC's schedule table for nominal data `n` (see [`DfacTasks::schedule`]).
+pub fn schedule(n: &Nominal) -> [TaskDecl; N_TASKS] {
+    let chain = |name: &'static str, budget_us: u64| TaskDecl {
+        name,
+        period: 1,
+        offset: 0,
+        budget_ns: budget_us * 1_000,
+        on_fault: OnFault::Skip,
+        let_io: false,
+    };
+    let (period, offset) = correction_release(n);
+    [
+        chain(names::HYGIENE, 10),
+        chain(names::ML3_PROPAGATION, 20),
+        chain(names::ML1[0], 5),
+        chain(names::ML1[1], 5),
+        chain(names::ML1[2], 5),
+        chain(names::ML1[3], 5),
+        chain(names::ML1[4], 5),
+        chain(names::ML1[5], 5),
+        chain(names::ML2, 20),
+        chain(names::ATTITUDE_LAW, 5),
+        chain(names::DRAG_FREE_LAW, 5),
+        chain(names::ALLOCATION, 20),
+        TaskDecl {
+            on_fault: OnFault::SafeMode,
+            ..chain(names::OUTPUT, 5)
+        },
+        TaskDecl {
+            name: names::ML3_CORRECTION,
+            period,
+            offset,
+            budget_ns: 200_000,
+            on_fault: OnFault::Skip,
+            let_io: true,
+        },
+    ]
 }
 
 /// Euler angles (roll, pitch, yaw) of R = Z(q_z) Y(q_y) X(q_x), eq. 3.
@@ -575,4 +1066,17 @@ pub fn euler_zyx(r: &Matrix3<f64>) -> [f64; 3] {
     let qx = libm::atan2(r[(2, 1)], r[(2, 2)]);
     let qz = libm::atan2(r[(1, 0)], r[(0, 0)]);
     [qx, qy, qz]
+}
+
+fn positive(name: &'static str, value: f64) -> Result<(), DfacError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(DfacError::Nominal { name, value })
+    }
+}
+
+#[inline]
+fn finite3(v: &[f64; 3], max: f64) -> bool {
+    v.iter().all(|x| x.is_finite() && x.abs() <= max)
 }

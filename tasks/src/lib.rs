@@ -10,7 +10,8 @@
 //! - [`acquisition`]: fast start-up attitude loops, handover to fine pointing;
 //! - [`ml3`]: orbit estimator and LORF reference generator (eq. 2, 4, 17, 22);
 //! - [`allocation`]: least-thrust MTA allocation with explicit saturation (eq. 25);
-//! - [`dfac`]: the whole frame, with input hygiene and the command laws (eq. 24-26);
+//! - [`dfac`]: the task set (input hygiene, ML1-3, the command laws of eq. 24-26, allocation,
+//!   output), its bus and its schedule table;
 //! - [`open_loop`]: the plant-characterisation law.
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
@@ -25,4 +26,4 @@ pub mod ml2;
 pub mod ml3;
 pub mod open_loop;
 
-pub use dfac::{Dfac, DfacConfig, DfacError, Nominal};
+pub use dfac::{Bus, DfacConfig, DfacError, DfacTask, DfacTasks, Nominal};

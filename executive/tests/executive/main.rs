@@ -4,6 +4,7 @@
 
 mod alloc;
 mod budget;
+mod let_tasks;
 mod lockstep;
 mod overrun;
 mod report;
