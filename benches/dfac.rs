@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 
+use dfac::flight;
 use dfac::scenario::{Overrides, Scenario};
 use dfac_ipc::SensorFrame;
 use dfac_sim::config::SolarPreset;
@@ -15,13 +16,13 @@ use dfac_sim::Plant;
 use dfac_tasks::allocation::{Allocator, Demand};
 use dfac_tasks::gains::Ml1Gains;
 use dfac_tasks::ml1::Ml1Axis;
-use dfac_tasks::Dfac;
+use dfac_tasks::{Bus, DfacTask, DfacTasks};
 
-const WARM: u64 = 36_000; // one hour: past the transient
+// The first 10 minutes of a default-scenario run (acquisition: fast ML2, no shadow yet).
 const REC: u64 = 6_000;
 
-/// The DFAC after an hour of closed loop, and the next `REC` sensor frames it receives.
-fn recorded() -> (Dfac, Vec<SensorFrame>) {
+/// A fresh task set, and the first `REC` sensor frames of a closed-loop run.
+fn recorded() -> (DfacTasks, Vec<SensorFrame>) {
     let scn = Scenario::load(
         None,
         &Overrides {
@@ -31,33 +32,81 @@ fn recorded() -> (Dfac, Vec<SensorFrame>) {
     )
     .unwrap();
     let mut plant = Plant::new(&scn.plant, scn.run.seed).unwrap();
-    let mut dfac = Dfac::new(&scn.dfac_config().unwrap()).unwrap();
+    let mut tasks = DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
     let (mut s, _) = plant.initial();
-    for _ in 0..WARM {
-        let c = dfac.step(&s);
-        s = plant.step(&c).0;
-    }
-    let start = dfac.clone();
     let mut frames = Vec::with_capacity(REC as usize);
-    for _ in 0..REC {
-        frames.push(s);
-        let c = dfac.step(&s);
-        s = plant.step(&c).0;
+    {
+        let mut view = Bus::default();
+        let mut wired = flight::wire(&mut tasks);
+        let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
+        let mut bus = Bus::default();
+        for _ in 0..REC {
+            frames.push(s);
+            let c = flight::step(&mut exec, &mut bus, &s);
+            s = plant.step(&c).0;
+        }
     }
+    let start = DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
     (start, frames)
 }
 
-/// Time `iters` frames, replaying the recording from a fresh copy of the DFAC each pass.
-fn replay(start: &Dfac, frames: &[SensorFrame], iters: u64) -> Duration {
+/// The task set called by hand in the table's order, with the LET correction's sample,
+/// release and publish done as the executive does them: the tasks' own time, no executive.
+fn by_hand(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
+    let (period, offset) = dfac_tasks::dfac::correction_release(&dfac_tasks::dfac::nominal_of(t));
+    let (mut bus, mut view) = (Bus::default(), Bus::default());
+    let mut pending = false;
+    let mut sum = 0.0;
+    for (k, s) in frames.iter().enumerate() {
+        let k = k as u64;
+        let (chain, (_, corr)) = t.table();
+        if k % u64::from(period) == u64::from(offset) {
+            if pending {
+                Bus::publish(dfac_tasks::dfac::names::ML3_CORRECTION, &mut bus, &view);
+            }
+            Bus::sample(dfac_tasks::dfac::names::ML3_CORRECTION, &mut view, &bus);
+            pending = true;
+        }
+        bus.sensors = *s;
+        for (_, task) in chain {
+            let _ = task.run(k, &mut bus);
+        }
+        if k % u64::from(period) == u64::from(offset) {
+            let _ = corr.run(k, &mut view);
+        }
+        sum += black_box(bus.command.ita_thrust);
+    }
+    sum
+}
+
+/// The task set on the lockstep executive (wall time per task measured, as in `dfac run`).
+fn on_executive(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
+    let mut view = Bus::default();
+    let mut wired = flight::wire(t);
+    let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
+    let mut bus = Bus::default();
+    let mut sum = 0.0;
+    for s in frames {
+        sum += black_box(flight::step(&mut exec, &mut bus, s)).ita_thrust;
+    }
+    sum
+}
+
+/// Time `iters` frames, replaying the recording (from frame 0: the executive's frame count
+/// and the sensor frames' must agree) from a fresh copy of the task set each pass.
+fn replay(
+    start: &DfacTasks,
+    frames: &[SensorFrame],
+    iters: u64,
+    run: fn(&mut DfacTasks, &[SensorFrame]) -> f64,
+) -> Duration {
     let mut total = Duration::ZERO;
     let mut left = iters;
     while left > 0 {
-        let mut d = start.clone();
         let n = left.min(frames.len() as u64) as usize;
+        let mut d = start.clone();
         let t0 = Instant::now();
-        for s in &frames[..n] {
-            black_box(d.step(black_box(s)));
-        }
+        black_box(run(&mut d, &frames[..n]));
         total += t0.elapsed();
         left -= n as u64;
     }
@@ -66,9 +115,17 @@ fn replay(start: &Dfac, frames: &[SensorFrame], iters: u64) -> Duration {
 
 fn dfac(c: &mut Criterion) {
     let (start, frames) = recorded();
+    // Same work both ways: the commands by hand equal the executive's (checked once here).
+    assert_eq!(
+        by_hand(&mut start.clone(), &frames).to_bits(),
+        on_executive(&mut start.clone(), &frames).to_bits()
+    );
     let mut g = c.benchmark_group("dfac");
-    g.bench_function("full frame (all laws)", |b| {
-        b.iter_custom(|n| replay(&start, &frames, n))
+    g.bench_function("task set per frame, by hand (no executive)", |b| {
+        b.iter_custom(|n| replay(&start, &frames, n, by_hand))
+    });
+    g.bench_function("task set per frame, on the lockstep executive", |b| {
+        b.iter_custom(|n| replay(&start, &frames, n, on_executive))
     });
 
     let cfg = Scenario::default_scenario().dfac_config().unwrap();

@@ -2,16 +2,19 @@
 //! `valgrind --tool=callgrind --toggle-collect=*replay* target/release/examples/dfac_frames N`
 //! (see scripts/dfac-instructions.sh). Only `replay` is counted.
 
+use dfac::flight;
 use dfac::scenario::{Overrides, Scenario};
 use dfac_ipc::SensorFrame;
 use dfac_sim::config::SolarPreset;
-use dfac_tasks::Dfac;
+use dfac_tasks::{Bus, DfacTasks};
+
+type Exec<'b> = dfac_executive::Executive<'b, Bus, dfac_executive::Lockstep, { flight::CAPACITY }>;
 
 #[inline(never)]
-fn replay(d: &mut Dfac, frames: &[SensorFrame]) -> f64 {
+fn replay(e: &mut Exec<'_>, bus: &mut Bus, frames: &[SensorFrame]) -> f64 {
     let mut sum = 0.0;
     for s in frames {
-        sum += std::hint::black_box(d.step(s)).ita_thrust;
+        sum += std::hint::black_box(flight::step(e, bus, s)).ita_thrust;
     }
     sum
 }
@@ -32,18 +35,28 @@ fn main() {
     .expect("default scenario");
     let cfg = scn.dfac_config().expect("dfac config");
     let mut plant = dfac_sim::Plant::new(&scn.plant, scn.run.seed).expect("plant");
-    let mut dfac = Dfac::new(&cfg).expect("dfac");
-    let (mut s, _) = plant.initial();
     let mut frames = Vec::with_capacity(warm + n);
-    for _ in 0..warm + n {
-        frames.push(s);
-        let c = dfac.step(&s);
-        s = plant.step(&c).0;
+    {
+        let mut tasks = DfacTasks::new(&cfg).expect("dfac");
+        let mut view = Bus::default();
+        let mut wired = flight::wire(&mut tasks);
+        let mut e = flight::lockstep(flight::table(&mut wired, &mut view).expect("table"));
+        let mut bus = Bus::default();
+        let (mut s, _) = plant.initial();
+        for _ in 0..warm + n {
+            frames.push(s);
+            let c = flight::step(&mut e, &mut bus, &s);
+            s = plant.step(&c).0;
+        }
     }
     // Warm a fresh DFAC over the first hour uncounted, then count n frames.
-    let mut d = Dfac::new(&cfg).expect("dfac");
+    let mut tasks = DfacTasks::new(&cfg).expect("dfac");
+    let mut view = Bus::default();
+    let mut wired = flight::wire(&mut tasks);
+    let mut e = flight::lockstep(flight::table(&mut wired, &mut view).expect("table"));
+    let mut bus = Bus::default();
     for f in &frames[..warm] {
-        d.step(f);
+        flight::step(&mut e, &mut bus, f);
     }
-    println!("{}", replay(&mut d, &frames[warm..]));
+    println!("{}", replay(&mut e, &mut bus, &frames[warm..]));
 }

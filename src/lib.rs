@@ -4,6 +4,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod flight;
 pub mod monitor;
 pub mod pil;
 pub mod replay;

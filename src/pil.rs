@@ -63,7 +63,7 @@ use dfac_executive::{
 use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide, Received};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S};
 use dfac_sim::Plant;
-use dfac_tasks::Dfac;
+use dfac_tasks::DfacTasks;
 
 use crate::replay::{BackgroundRecorder, Kind, Record};
 use crate::runner::{DfacCounters, RunOptions, RunOutcome, GIVE_UP};
@@ -490,8 +490,13 @@ pub struct ControllerOutcome {
     pub frames: u64,
     /// SHA-256 of the command stream it sent.
     pub command_hash: String,
-    /// Its executive's timing evidence.
+    /// Its executive's timing evidence (lockstep: the DFAC's task set; wall clock: the link
+    /// release, whose DFAC steps are in `dfac_tasks`).
     pub timing: TimingReport,
+    /// Wall clock: the DFAC's task set, stepped inside the link release on its own
+    /// (lockstep-released, cyclic) executive, one step per frame number.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dfac_tasks: Option<TimingReport>,
     /// DFAC counters.
     #[serde(rename = "dfac_counters")]
     pub counters: DfacCounters,
@@ -535,7 +540,14 @@ pub fn controller(
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut dfac = Dfac::new(&cfg).context("building the DFAC")?;
+    let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = crate::flight::wire(&mut tasks);
+    // The DFAC's task set is stepped once per frame number inside the link release (a late
+    // release catches up with predicted steps), so it runs on an executive released by those
+    // steps, cyclic: its LET correction runs inline after the 10 Hz chain.
+    let mut dfac = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
+    let mut dbus = dfac_tasks::Bus::default();
     let side = ControllerSide::controller(run_id, Link::WallClock)
         .context("opening the controller's iceoryx2 services")?;
     side.connect(GIVE_UP)
@@ -629,7 +641,11 @@ pub fn controller(
             }
         };
         let (command, origin) = if link.safe_from_frame.is_some() {
-            let c = dfac.safe_command(target, target as f64 * FRAME_PERIOD_S);
+            let c = dfac_tasks::dfac::safe_command(
+                &dbus.command,
+                target,
+                target as f64 * FRAME_PERIOD_S,
+            );
             link.safe += 1;
             push(Kind::Safe, empty(target, stu_unit), c);
             (c, 0)
@@ -646,7 +662,7 @@ pub fn controller(
                     }
                     None => (empty(j, stu_unit), Kind::Predicted, 0),
                 };
-                let c = dfac.step(&s);
+                let c = crate::flight::step(&mut dfac, &mut dbus, &s);
                 match kind {
                     Kind::Measured => link.measured += 1,
                     _ => link.predicted += 1,
@@ -691,6 +707,9 @@ pub fn controller(
     let mut timing = exec.report(50);
     timing.rt = Some(rt_report);
     drop(exec);
+    let dfac_timing = dfac.report(50);
+    drop(dfac);
+    drop(wired);
     rt::reset_policy();
     drop(watch);
     if let Some(r) = recorder {
@@ -709,7 +728,8 @@ pub fn controller(
         frames: commands.len() as u64,
         command_hash,
         timing,
-        counters: *dfac.counters(),
+        counters: tasks.counters(),
+        dfac_tasks: Some(dfac_timing),
         link: Some(link),
         release_latency,
     })
@@ -800,5 +820,12 @@ pub fn controller_section(c: &ControllerOutcome) -> String {
     };
     s.push_str(&format!("\n### Timing (controller executive, {title})\n\n"));
     s.push_str(&crate::timing::timing_section(&c.timing));
+    if let Some(t) = &c.dfac_tasks {
+        s.push_str(
+            "\n### The DFAC's task set in the controller (stepped in the link release, host \
+             execution times)\n\n",
+        );
+        s.push_str(&crate::timing::timing_section(t));
+    }
     s
 }

@@ -44,7 +44,7 @@ pub enum Kind {
     /// No sensor frame arrived in time: the DFAC stepped on an empty frame (no valid
     /// measurement: the embedded model predicts, eq. 15-19 without the noise estimate).
     Predicted = 1,
-    /// Safe mode: the command is [`dfac_tasks::Dfac::safe_command`], the DFAC did not step.
+    /// Safe mode: the command is [`dfac_tasks::dfac::safe_command`], the DFAC did not step.
     Safe = 2,
 }
 
@@ -366,13 +366,17 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
     let scn =
         crate::scenario::Scenario::load(Some((&log.scenario, "log scenario")), &Default::default())
             .context("the scenario stored in the log")?;
-    let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config()?)?;
+    let mut tasks = dfac_tasks::DfacTasks::new(&scn.dfac_config()?)?;
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = crate::flight::wire(&mut tasks);
+    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
+    let mut bus = dfac_tasks::Bus::default();
     let mut first_difference = None;
     for r in &log.records {
         let (s, recorded) = (&r.sensors, &r.command);
         let c = match r.kind {
-            Kind::Measured | Kind::Predicted => dfac.step(s),
-            Kind::Safe => dfac.safe_command(s.frame, s.time),
+            Kind::Measured | Kind::Predicted => crate::flight::step(&mut exec, &mut bus, s),
+            Kind::Safe => dfac_tasks::dfac::safe_command(&bus.command, s.frame, s.time),
         };
         if c.as_bytes() != recorded.as_bytes() && first_difference.is_none() {
             first_difference = Some((s.frame, diff(recorded, &c)));

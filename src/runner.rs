@@ -15,7 +15,7 @@ use dfac_ipc::transport::{ControllerSide, Link, PlantSide, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
-use dfac_tasks::Dfac;
+use dfac_tasks::DfacTasks;
 
 use crate::scenario::Scenario;
 use crate::telemetry::{Columns, CsvWriter, Hashes};
@@ -90,12 +90,11 @@ struct Bus {
 /// `serde` feature of `dfac-tasks`).
 pub use dfac_tasks::dfac::Counters as DfacCounters;
 
-/// The control law a run closes around the plant.
+/// The control law a run closes around the plant when it is not the DFAC's task set in this
+/// process (which runs on its own executive, see [`run`]).
 pub enum Law {
     /// Open loop.
     Open(OpenLoop),
-    /// The DFAC (boxed: it carries the estimator histories).
-    Dfac(Box<Dfac>),
     /// The DFAC in another process (processor-in-the-loop), reached over iceoryx2.
     Remote(Box<PlantSide>, Wait),
 }
@@ -109,7 +108,6 @@ impl Law {
     fn step(&mut self, s: &SensorFrame, t: &TruthFrame) -> anyhow::Result<CommandFrame> {
         Ok(match self {
             Law::Open(l) => l.step(s),
-            Law::Dfac(d) => d.step(s),
             Law::Remote(side, wait) => {
                 side.publish_telemetry(t, 0)
                     .map_err(|e| anyhow::Error::new(e).context("publishing telemetry"))?;
@@ -170,11 +168,23 @@ enum Mode<'a> {
 fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutcome> {
     let mut plant = Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
     let ita_thrust_n = plant.orbit_mean_drag();
-    let closed = !matches!(mode, Mode::Open);
-    let mut law = match mode {
+    let law = match mode {
         Mode::Closed => {
+            // The DFAC's task set on the lockstep executive: the plant's frame releases it.
             let cfg = scn.dfac_config().context("configuring the DFAC")?;
-            Law::Dfac(Box::new(Dfac::new(&cfg).context("building the DFAC")?))
+            let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
+            let mut view = dfac_tasks::Bus::default();
+            let (out, timing) = {
+                let mut wired = crate::flight::wire(&mut tasks);
+                let mut exec =
+                    crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
+                let mut bus = dfac_tasks::Bus::default();
+                let out = plant_loop(&mut plant, scn, opts, |s, _t| {
+                    Ok(crate::flight::step(&mut exec, &mut bus, s))
+                })?;
+                (out, exec.report(50))
+            };
+            return Ok(out.finish(ita_thrust_n, timing, Some(tasks.counters())));
         }
         Mode::Open => Law::Open(OpenLoop::new(ita_thrust_n)),
         Mode::Remote(run_id, wait) => {
@@ -185,6 +195,75 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
             Law::Remote(Box::new(side), wait)
         }
     };
+    let mut law = law;
+    let mut bus = Bus {
+        sensors: SensorFrame::default(),
+        truth: TruthFrame::default(),
+        command: CommandFrame::default(),
+        error: None,
+    };
+    let mut control = |_frame: u64, b: &mut Bus| match law.step(&b.sensors, &b.truth) {
+        Ok(c) => b.command = c,
+        Err(e) => b.error = Some(e),
+    };
+    let task_name = if matches!(mode, Mode::Open) {
+        "open_loop"
+    } else {
+        "dfac_remote"
+    };
+    let mut exec = lockstep_executive(task_name, &mut control)?;
+    let out = plant_loop(&mut plant, scn, opts, |s, t| {
+        bus.sensors = *s;
+        bus.truth = *t;
+        exec.run_frame(&mut bus);
+        match bus.error.take() {
+            Some(e) => Err(e),
+            None => Ok(bus.command),
+        }
+    })?;
+    let timing = exec.report(50);
+    Ok(out.finish(ita_thrust_n, timing, None))
+}
+
+/// What the plant loop produced.
+struct LoopOut {
+    frames: u64,
+    wall_time_s: f64,
+    command_hash: String,
+    telemetry_hash: String,
+    columns: Columns,
+}
+
+impl LoopOut {
+    fn finish(
+        self,
+        ita_thrust_n: f64,
+        timing: TimingReport,
+        counters: Option<DfacCounters>,
+    ) -> RunOutcome {
+        RunOutcome {
+            timing,
+            counters,
+            frames: self.frames,
+            sim_time_s: self.frames as f64 * dfac_ipc::FRAME_PERIOD_S,
+            wall_time_s: self.wall_time_s,
+            ita_thrust_n,
+            command_hash: self.command_hash,
+            telemetry_hash: self.telemetry_hash,
+            columns: self.columns,
+            link: None,
+        }
+    }
+}
+
+/// The plant frame by frame, each answered by `law` (sensor frame and truth in, command
+/// out), with hashes, report columns, telemetry.csv and the progress bar.
+fn plant_loop(
+    plant: &mut Plant,
+    scn: &Scenario,
+    opts: &RunOptions,
+    mut law: impl FnMut(&SensorFrame, &TruthFrame) -> anyhow::Result<CommandFrame>,
+) -> anyhow::Result<LoopOut> {
     let n = scn.frames();
     let mut columns = Columns::with_capacity(n as usize);
     let mut hashes = Hashes::default();
@@ -197,30 +276,19 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         ),
     };
     let pb = progress_bar(n, opts.progress);
-    let (sensors, truth) = plant.initial();
-    hashes.telemetry(&sensors, &truth);
-    let mut bus = Bus {
-        sensors,
-        truth,
-        command: CommandFrame::default(),
-        error: None,
-    };
-    let mut control = |_frame: u64, b: &mut Bus| match law.step(&b.sensors, &b.truth) {
-        Ok(c) => b.command = c,
-        Err(e) => b.error = Some(e),
-    };
-    let task_name = if closed { "dfac" } else { "open_loop" };
-    let mut exec = lockstep_executive(task_name, &mut control)?;
+    let (mut s, mut t) = plant.initial();
+    hashes.telemetry(&s, &t);
     let start = Instant::now();
     for i in 0..n {
-        exec.run_frame(&mut bus);
-        if let Some(e) = bus.error.take() {
-            pb.finish_and_clear();
-            return Err(e.context(format!("frame {i}")));
-        }
-        let cmd = bus.command;
+        let cmd = match law(&s, &t) {
+            Ok(c) => c,
+            Err(e) => {
+                pb.finish_and_clear();
+                return Err(e.context(format!("frame {i}")));
+            }
+        };
         hashes.command(&cmd);
-        let (s, t) = plant.step(&cmd);
+        (s, t) = plant.step(&cmd);
         if let Err(e) = plant.check_state() {
             pb.finish_and_clear();
             return Err(anyhow::Error::new(e).context("the fine model"));
@@ -230,8 +298,6 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         if let Some(w) = csv.as_mut() {
             w.row(&s, &cmd, &t).context("writing telemetry.csv")?;
         }
-        bus.sensors = s;
-        bus.truth = t;
         if i % 600 == 0 {
             pb.set_position(i);
             pb.set_message(format!("{:.2} h", t.time / 3600.0));
@@ -243,23 +309,12 @@ fn run(scn: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<RunOutco
         w.finish().context("flushing telemetry.csv")?;
     }
     let (command_hash, telemetry_hash) = hashes.finish();
-    let timing = exec.report(50);
-    drop(exec);
-    let counters = match &law {
-        Law::Dfac(d) => Some(*d.counters()),
-        Law::Open(_) | Law::Remote(..) => None,
-    };
-    Ok(RunOutcome {
-        timing,
-        counters,
+    Ok(LoopOut {
         frames: n,
-        sim_time_s: n as f64 * dfac_ipc::FRAME_PERIOD_S,
         wall_time_s,
-        ita_thrust_n,
         command_hash,
         telemetry_hash,
         columns,
-        link: None,
     })
 }
 
@@ -314,19 +369,15 @@ pub fn pil_controller(
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut dfac = Dfac::new(&cfg).context("building the DFAC")?;
+    let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
     let side = ControllerSide::controller(run_id, Link::Lockstep)
         .context("opening the controller's iceoryx2 services")?;
     side.connect(GIVE_UP)
         .context("waiting for the plant process")?;
-    let mut bus = Bus {
-        sensors: SensorFrame::default(),
-        truth: TruthFrame::default(),
-        command: CommandFrame::default(),
-        error: None,
-    };
-    let mut task = |_frame: u64, b: &mut Bus| b.command = dfac.step(&b.sensors);
-    let mut exec = lockstep_executive("dfac", &mut task)?;
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = crate::flight::wire(&mut tasks);
+    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
+    let mut bus = dfac_tasks::Bus::default();
     let mut hashes = Hashes::default();
     let n = scn.frames();
     let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
@@ -346,21 +397,22 @@ pub fn pil_controller(
             "sensor frame {} received where {i} was due (gap or repeat)",
             s.frame
         );
-        bus.sensors = s;
-        exec.run_frame(&mut bus);
-        hashes.command(&bus.command);
-        side.send(&bus.command)
+        let c = crate::flight::step(&mut exec, &mut bus, &s);
+        hashes.command(&c);
+        side.send(&c)
             .with_context(|| format!("sending command frame {i}"))?;
         if let Some(r) = recorder.as_mut() {
-            r.record(&bus.sensors, &bus.command)?;
+            r.record(&s, &c)?;
         }
     }
     let timing = exec.report(50);
     drop(exec);
+    drop(wired);
     if let Some((i, e)) = lost {
         // The plant is gone: safe mode (ITA at its last good thrust, MTAs zero), sent in case
         // anything still listens, recorded, and the run ends with the reason.
-        let safe = dfac.safe_command(i, i as f64 * dfac_ipc::FRAME_PERIOD_S);
+        let safe =
+            dfac_tasks::dfac::safe_command(&bus.command, i, i as f64 * dfac_ipc::FRAME_PERIOD_S);
         let _ = side.send(&safe);
         if let Some(mut r) = recorder {
             r.write(&crate::replay::Record {
@@ -387,7 +439,8 @@ pub fn pil_controller(
         frames: n,
         command_hash,
         timing,
-        counters: *dfac.counters(),
+        counters: tasks.counters(),
+        dfac_tasks: None,
         link: None,
         release_latency: Vec::new(),
     })

@@ -51,7 +51,7 @@ pub struct DfacScenario {
 
 /// The spacecraft as the flight software knows it (`[dfac.nominal]`): design values, which the
 /// plant's truth (`[plant]`) may differ from by knowledge errors. Interface limits (ITA range,
-/// slew and resolution, MTA maximum, GPS period) are specifications and come from `[plant]`.
+/// slew and resolution, MTA maximum, GPS period and latency: the receiver's interface) are specifications and come from `[plant]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NominalScenario {
@@ -325,7 +325,7 @@ impl Scenario {
 
     /// The flight software's configuration: the eigenvalue sets of `[dfac]`, the spacecraft it
     /// believes in (`[dfac.nominal]`) and the interface limits of `[plant]` (ITA range, slew,
-    /// resolution, MTA maximum, GPS period). The truth's misalignments, offsets, products of
+    /// resolution, MTA maximum, GPS period and latency: the receiver's interface). The truth's misalignments, offsets, products of
     /// inertia and noise stay unknown to it.
     pub fn dfac_config(&self) -> Result<dfac_tasks::DfacConfig, ScenarioError> {
         let p = &self.plant;
@@ -392,6 +392,7 @@ impl Scenario {
             nominal: dfac_tasks::Nominal {
                 t: dfac_ipc::FRAME_PERIOD_S,
                 gps_period: p.gps.period_s,
+                gps_latency: p.gps.latency_s,
                 mass: nom.mass_kg,
                 inertia: nom.inertia_kgm2,
                 b_ita,
@@ -405,7 +406,7 @@ impl Scenario {
                 ita_resolution: p.ita.resolution_un * 1e-6,
             },
         };
-        dfac_tasks::Dfac::new(&c).map_err(|e| ScenarioError::Dfac(e.to_string()))?;
+        dfac_tasks::DfacTasks::new(&c).map_err(|e| ScenarioError::Dfac(e.to_string()))?;
         Ok(c)
     }
 

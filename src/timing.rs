@@ -42,8 +42,8 @@ use dfac_executive::report::Distribution;
 use dfac_executive::rt::{self, RtConfig, RtOutcome, RtReport};
 use dfac_executive::telemetry::{self, TelemetryRx};
 use dfac_executive::{
-    Config, CpuTime, Executive, FramePeriod, Monotonic, OverrunPolicy, Task, TaskSpec, TaskTable,
-    TimingReport,
+    Config, CpuTime, Executive, FramePeriod, Monotonic, OverrunPolicy, Preemption, Task, TaskError,
+    TaskSpec, TaskTable, TimingReport,
 };
 use dfac_ipc::{CommandFrame, SensorFrame};
 
@@ -51,11 +51,13 @@ use crate::report::svg::{MaskShape, Plot, Scale, Series};
 use crate::scenario::Scenario;
 
 /// Capacity of every task table built here.
-const CAPACITY: usize = 8;
+const CAPACITY: usize = crate::flight::CAPACITY;
 /// Longest sensor stream recorded; longer runs replay it cyclically (~37 MB of frames).
 const RECORD_CAP: usize = 200_000;
 /// Capacity of the telemetry record queue.
 const TM_QUEUE: usize = 4096;
+/// Frames of the schedule kept for the trace and the Gantt chart.
+const TRACE_FRAMES: u64 = 200;
 
 /// Which task set the executive runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -104,6 +106,61 @@ pub struct TimingArgs {
     /// Print only the results folder.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Write the schedule of the first 200 frames as a Chrome/Perfetto trace-event JSON file
+    /// (open it in ui.perfetto.dev or chrome://tracing); `schedule.svg` beside `timing.md`
+    /// is written either way.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+    /// Inject an overrun: task TASK busy-waits MS more milliseconds on the wall clock, in
+    /// every release or only in the release of frame FRAME (repeatable, at most four).
+    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = parse_overrun)]
+    pub overrun: Vec<Overrun>,
+    /// Run the LET tasks inline after the 10 Hz chain (the cyclic mode, as on a target
+    /// without threads) instead of on their own preemptible threads.
+    #[arg(long)]
+    pub cyclic: bool,
+}
+
+/// An overrun to inject (`--overrun`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Overrun {
+    /// Task name.
+    pub task: String,
+    /// Extra wall time, ms.
+    pub ms: f64,
+    /// Only in this frame's release.
+    pub frame: Option<u64>,
+}
+
+/// Parses `TASK:MS[@FRAME]`.
+pub fn parse_overrun(s: &str) -> Result<Overrun, String> {
+    let (task, rest) = s
+        .split_once(':')
+        .ok_or_else(|| format!("--overrun {s:?}: expected TASK:MS[@FRAME]"))?;
+    let (ms, frame) = match rest.split_once('@') {
+        Some((m, f)) => (
+            m,
+            Some(
+                f.parse::<u64>()
+                    .map_err(|e| format!("--overrun {s:?}: FRAME {f:?}: {e}"))?,
+            ),
+        ),
+        None => (rest, None),
+    };
+    let ms: f64 = ms
+        .parse()
+        .map_err(|e| format!("--overrun {s:?}: MS {ms:?}: {e}"))?;
+    if !(ms.is_finite() && ms > 0.0 && ms <= 60_000.0) {
+        return Err(format!("--overrun {s:?}: MS = {ms} must be in (0, 60000]"));
+    }
+    if task.is_empty() {
+        return Err(format!("--overrun {s:?}: TASK is empty"));
+    }
+    Ok(Overrun {
+        task: task.to_string(),
+        ms,
+        frame,
+    })
 }
 
 /// The arguments as recorded in `timing.json`.
@@ -239,61 +296,57 @@ struct TmRecord {
 // ---------------------------------------------------------------------------------------------
 // DFAC task set.
 
-/// Data exchanged by the DFAC tasks at frame boundaries.
-struct DfacBus {
-    /// The command of the current frame (written by `dfac`).
-    cmd: CommandFrame,
-    /// Health word of the last `health` check (0 = good).
-    health: u32,
+/// Feeds the recorded sensor frames, restamped to the executive's frame (the recording is
+/// replayed cyclically when the run is longer: the DFAC's time base must stay continuous).
+struct FeedTask<'s> {
+    sensors: &'s [SensorFrame],
 }
 
-struct DfacTask<'s> {
-    dfac: dfac_tasks::Dfac,
-    sensors: &'s [SensorFrame],
-    /// The command of each recorded frame, as the timed run computed it.
+impl Task<dfac_tasks::Bus> for FeedTask<'_> {
+    #[inline]
+    fn run(&mut self, frame: u64, bus: &mut dfac_tasks::Bus) -> Result<(), TaskError> {
+        let n = self.sensors.len() as u64;
+        let mut s = self.sensors[(frame % n) as usize];
+        let shift = (frame - frame % n) as f64 * dfac_ipc::FRAME_PERIOD_S;
+        s.frame = frame;
+        s.time += shift;
+        s.gps_time += shift;
+        bus.sensors = s;
+        Ok(())
+    }
+}
+
+/// Keeps the command of each recorded frame, as the timed run computed it.
+struct CaptureTask<'s> {
     commands: &'s mut [CommandFrame],
 }
 
-impl Task<DfacBus> for DfacTask<'_> {
+impl Task<dfac_tasks::Bus> for CaptureTask<'_> {
     #[inline]
-    fn run(&mut self, frame: u64, bus: &mut DfacBus) {
-        let i = (frame % self.sensors.len() as u64) as usize;
-        let cmd = self.dfac.step(&self.sensors[i]);
-        if (frame as usize) < self.commands.len() {
-            self.commands[frame as usize] = cmd;
+    fn run(&mut self, frame: u64, bus: &mut dfac_tasks::Bus) -> Result<(), TaskError> {
+        if let Some(c) = self.commands.get_mut(frame as usize) {
+            *c = bus.command;
         }
-        bus.cmd = cmd;
+        Ok(())
     }
 }
 
 struct HealthTask {
-    len: u64,
     bad: u64,
     seen: u32,
 }
 
-/// Health word bits of the `health` task.
-const HEALTH_STALE: u32 = 1;
-const HEALTH_NON_FINITE: u32 = 2;
-
-impl Task<DfacBus> for HealthTask {
+impl Task<dfac_tasks::Bus> for HealthTask {
     #[inline]
-    fn run(&mut self, frame: u64, bus: &mut DfacBus) {
-        let c = &bus.cmd;
-        let mut h = 0;
-        // The command must answer this frame's sensor frame (the stream's frame numbers).
-        if c.frame != frame % self.len {
-            h |= HEALTH_STALE;
-        }
+    fn run(&mut self, frame: u64, bus: &mut dfac_tasks::Bus) -> Result<(), TaskError> {
+        let c = &bus.command;
+        // The command must answer this frame's sensor frame and be finite.
         let finite = c.ita_thrust.is_finite() && c.mta_thrust.iter().all(|m| m.is_finite());
-        if !finite {
-            h |= HEALTH_NON_FINITE;
-        }
-        if h != 0 {
+        if c.frame != frame || !finite {
             self.bad += 1;
         }
         self.seen |= c.health;
-        bus.health = h;
+        Ok(())
     }
 }
 
@@ -303,22 +356,23 @@ struct TelemetryTask {
     dropped: u64,
 }
 
-impl Task<DfacBus> for TelemetryTask {
+impl Task<dfac_tasks::Bus> for TelemetryTask {
     #[inline]
-    fn run(&mut self, frame: u64, bus: &mut DfacBus) {
-        let c = &bus.cmd;
+    fn run(&mut self, frame: u64, bus: &mut dfac_tasks::Bus) -> Result<(), TaskError> {
+        let c = &bus.command;
         let rec = TmRecord {
             frame,
             sim_time: c.time,
             ita_thrust: c.ita_thrust,
             mta_total: c.mta_thrust.iter().sum(),
             mode: c.mode,
-            health: c.health | (bus.health << 16),
+            health: c.health,
         };
         match self.tx.try_send(rec) {
             Ok(()) => self.sent += 1,
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => self.dropped += 1,
         }
+        Ok(())
     }
 }
 
@@ -328,13 +382,18 @@ fn record(n: usize) -> anyhow::Result<(Vec<SensorFrame>, Vec<CommandFrame>)> {
     let mut plant =
         dfac_sim::Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut dfac = dfac_tasks::Dfac::new(&cfg).map_err(|e| anyhow!("building the DFAC: {e}"))?;
+    let mut tasks =
+        dfac_tasks::DfacTasks::new(&cfg).map_err(|e| anyhow!("building the DFAC: {e}"))?;
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = crate::flight::wire(&mut tasks);
+    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
+    let mut bus = dfac_tasks::Bus::default();
     let mut sensors = Vec::with_capacity(n);
     let mut commands = Vec::with_capacity(n);
     let (mut s, _) = plant.initial();
     for i in 0..n {
         sensors.push(s);
-        let cmd = dfac.step(&s);
+        let cmd = crate::flight::step(&mut exec, &mut bus, &s);
         commands.push(cmd);
         if i + 1 < n {
             s = plant.step(&cmd).0;
@@ -376,9 +435,10 @@ struct Burner {
 
 impl Task<u64> for Burner {
     #[inline]
-    fn run(&mut self, frame: u64, bus: &mut u64) {
+    fn run(&mut self, frame: u64, bus: &mut u64) -> Result<(), TaskError> {
         self.sink = burn(self.iterations, self.sink ^ frame);
         *bus ^= self.sink;
+        Ok(())
     }
 }
 
@@ -400,6 +460,7 @@ fn calibrate() -> f64 {
 // The run.
 
 struct Timed {
+    trace: Option<dfac_executive::trace::Trace>,
     report: TimingReport,
     latencies: Vec<u64>,
     wall_s: f64,
@@ -438,7 +499,8 @@ fn hold_cpu_dma_latency(us: i32) -> (Option<std::fs::File>, RtOutcome) {
 }
 
 /// Runs the executive for `frames` releases on the wall clock; returns its report.
-fn drive<B>(
+#[allow(clippy::too_many_arguments)]
+fn drive<B: Send>(
     table: TaskTable<'_, B, CAPACITY>,
     frames: u64,
     period: Duration,
@@ -446,6 +508,8 @@ fn drive<B>(
     bus: &mut B,
     logs: LogFiles,
     dma_latency_us: i32,
+    overruns: &[Overrun],
+    cyclic: bool,
 ) -> anyhow::Result<(Timed, RtReport)> {
     let samples = usize::try_from(frames)
         .unwrap_or(usize::MAX)
@@ -455,6 +519,7 @@ fn drive<B>(
         overrun: OverrunPolicy::Skip,
         cpu_time: CpuTime::PerTask,
         samples_per_task: samples,
+        trace_frames: TRACE_FRAMES,
         ..Config::default()
     };
     // The logger thread is started before the real-time set-up so that it keeps the default
@@ -467,17 +532,38 @@ fn drive<B>(
     if let RtOutcome::Refused { reason, .. } = &dma {
         eprintln!("dfac timing: /dev/cpu_dma_latency {dma_latency_us} us refused: {reason}; CPUs may enter deep idle states");
     }
-    let rt_report = rt::apply(rt_config);
     let mut exec = Executive::new(table, Monotonic::new(), config).with_telemetry(tx);
+    for o in overruns {
+        exec.inject(&o.task, Duration::from_secs_f64(o.ms * 1e-3), o.frame)
+            .map_err(|e| anyhow!("--overrun {}: {e}", o.task))?;
+    }
+    let rt_report = rt::apply(rt_config);
     let t = Instant::now();
-    exec.start();
-    while exec.next_frame() < frames {
-        let o = exec.run_frame(bus);
-        if latencies.len() < latencies.capacity() {
-            latencies.push(o.latency_ns()); // within capacity: no allocation
+    let preemption = Preemption {
+        dispatcher_priority: rt_config.fifo_priority,
+        cpu: rt_config.cpu,
+    };
+    let mut body = |exec: &mut Executive<'_, B, Monotonic, CAPACITY>| {
+        exec.start();
+        while exec.next_frame() < frames {
+            let o = exec.run_frame(bus);
+            if latencies.len() < latencies.capacity() {
+                latencies.push(o.latency_ns()); // within capacity: no allocation
+            }
+        }
+    };
+    let let_rt = if cyclic {
+        body(&mut exec);
+        Vec::new()
+    } else {
+        exec.run_preemptive(preemption, body).1
+    };
+    let wall_s = t.elapsed().as_secs_f64();
+    for r in &let_rt {
+        for line in r.refusals() {
+            eprintln!("executive (LET thread): {line}");
         }
     }
-    let wall_s = t.elapsed().as_secs_f64();
     drop(_dma_hold);
     if rt_config.fifo_priority.is_some() {
         rt::reset_policy();
@@ -498,6 +584,7 @@ fn drive<B>(
         .clamp(1, 100);
     let mut report = exec.report(block);
     report.rt = Some(rt_report.clone());
+    let trace = exec.take_trace();
     Ok((
         Timed {
             report,
@@ -506,6 +593,7 @@ fn drive<B>(
             events,
             records,
             dma,
+            trace,
         },
         rt_report,
     ))
@@ -551,42 +639,40 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
             let recording_s = t.elapsed().as_secs_f64();
             let scn = Scenario::default_scenario();
             let cfg = scn.dfac_config().context("configuring the DFAC")?;
-            let dfac =
-                dfac_tasks::Dfac::new(&cfg).map_err(|e| anyhow!("building the DFAC: {e}"))?;
+            let mut tasks =
+                dfac_tasks::DfacTasks::new(&cfg).map_err(|e| anyhow!("building the DFAC: {e}"))?;
             let sentinel = CommandFrame {
                 frame: u64::MAX,
                 ..CommandFrame::default()
             };
             let mut commands = vec![sentinel; n];
             let (tm_tx, tm_rx) = mpsc::sync_channel::<TmRecord>(TM_QUEUE);
-            let mut dfac_task = DfacTask {
-                dfac,
-                sensors: &sensors,
+            let mut feed = FeedTask { sensors: &sensors };
+            let mut capture = CaptureTask {
                 commands: &mut commands,
             };
-            let mut health = HealthTask {
-                len: n as u64,
-                bad: 0,
-                seen: 0,
-            };
+            let mut health = HealthTask { bad: 0, seen: 0 };
             let mut tm_task = TelemetryTask {
                 tx: tm_tx,
                 sent: 0,
                 dropped: 0,
             };
             let frac = |f: f64| period.mul_f64(f);
-            let table = TaskTable::<DfacBus, CAPACITY>::builder()
-                .task(TaskSpec::new("dfac", 1).budget(frac(0.25)), &mut dfac_task)
+            let mut view = dfac_tasks::Bus::default();
+            let mut wired = crate::flight::wire(&mut tasks);
+            let builder = TaskTable::<dfac_tasks::Bus, CAPACITY>::builder().task(
+                TaskSpec::new("sensor_input", 1).budget(frac(0.01)),
+                &mut feed,
+            );
+            let table = crate::flight::declare(builder, &mut wired, &mut view)
+                .task(TaskSpec::new("capture", 1).budget(frac(0.01)), &mut capture)
                 .task(TaskSpec::new("health", 10).budget(frac(0.02)), &mut health)
                 .task(
                     TaskSpec::new("telemetry", 10).budget(frac(0.02)),
                     &mut tm_task,
                 )
                 .build()?;
-            let mut bus = DfacBus {
-                cmd: CommandFrame::default(),
-                health: 0,
-            };
+            let mut bus = dfac_tasks::Bus::default();
             let (timed, rt_report) = drive(
                 table,
                 args.frames,
@@ -598,7 +684,10 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
                     telemetry: Some((out.join("telemetry.csv"), tm_rx)),
                 },
                 args.cpu_dma_latency,
+                &args.overrun,
+                args.cyclic,
             )?;
+            drop(wired);
             let TelemetryTask { sent, dropped, .. } = tm_task;
             let mut compared = 0;
             let mut first_mismatch = None;
@@ -664,6 +753,8 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
                     telemetry: None,
                 },
                 args.cpu_dma_latency,
+                &args.overrun,
+                args.cyclic,
             )?;
             std::hint::black_box(bus);
             let tm = TelemetryStats {
@@ -695,6 +786,17 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
         cpu_dma_latency: timed.dma.clone(),
         report: timed.report,
     };
+    if let Some(trace) = &timed.trace {
+        crate::results::write(&out.join("schedule.svg"), trace.to_gantt_svg(20))
+            .context("writing schedule.svg")?;
+        if let Some(path) = &args.trace {
+            let f = crate::results::create_file(path)
+                .with_context(|| format!("creating {}", path.display()))?;
+            trace
+                .write_perfetto_json(std::io::BufWriter::new(f))
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
     let json = serde_json::to_string_pretty(&file).context("serialising timing.json")?;
     crate::results::write(&out.join("timing.json"), json + "\n").context("writing timing.json")?;
     crate::results::write(&out.join("timing.md"), markdown(&file)).context("writing timing.md")?;
@@ -1247,6 +1349,30 @@ mod tests {
     }
 
     #[test]
+    fn overrun_arguments_parse_or_name_the_part() {
+        assert_eq!(
+            parse_overrun("ml3_correction:150@23").unwrap(),
+            Overrun {
+                task: "ml3_correction".into(),
+                ms: 150.0,
+                frame: Some(23)
+            }
+        );
+        assert_eq!(parse_overrun("ml2:0.5").unwrap().frame, None);
+        for (bad, part) in [
+            ("ml2", "expected TASK:MS[@FRAME]"),
+            ("ml2:x", "MS \"x\""),
+            ("ml2:-1", "must be in (0, 60000]"),
+            ("ml2:nan", "must be in (0, 60000]"),
+            ("ml2:1@y", "FRAME \"y\""),
+            (":1", "TASK is empty"),
+        ] {
+            let e = parse_overrun(bad).unwrap_err();
+            assert!(e.contains(part), "{bad}: {e}");
+        }
+    }
+
+    #[test]
     fn exact_quantiles_nearest_rank() {
         let v: Vec<u64> = (1..=100).collect();
         let e = exact(&v);
@@ -1266,6 +1392,9 @@ mod tests {
             tasks: TaskSet::Synthetic,
             out: Some(dir.clone()),
             quiet: true,
+            trace: None,
+            overrun: Vec::new(),
+            cyclic: false,
         };
         run(&args).unwrap();
         for f in [

@@ -47,28 +47,47 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The whole task set on its executive (the 14 tasks, the LET boundary with the 1 Hz
+/// correction's sample and publish, the evidence), once built: nothing allocates per frame.
 #[test]
-fn dfac_step_allocates_nothing_after_start_up() {
+fn dfac_task_set_allocates_nothing_after_start_up() {
+    use dfac::flight;
     let scn = dfac::scenario::Scenario::default_scenario();
+    let cfg = scn.dfac_config().unwrap();
     let mut plant = dfac_sim::Plant::new(&scn.plant, 3).unwrap();
-    let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config().unwrap()).unwrap();
     let (mut s, _) = plant.initial();
     // Record a stream first (the plant may allocate; it is not flight code).
     let mut frames = Vec::with_capacity(3000);
-    for _ in 0..3000 {
-        frames.push(s);
-        let c = dfac.step(&s);
-        s = plant.step(&c).0;
-    }
-    let mut fresh = dfac_tasks::Dfac::new(&scn.dfac_config().unwrap()).unwrap();
+    flight::with_dfac(&cfg, |step| {
+        for _ in 0..3000 {
+            frames.push(s);
+            let c = step(&s);
+            s = plant.step(&c).0;
+        }
+    })
+    .unwrap();
+    let mut tasks = dfac_tasks::DfacTasks::new(&cfg).unwrap();
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = flight::wire(&mut tasks);
+    let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
+    let mut bus = dfac_tasks::Bus::default();
     counting(true);
     let mut sum = 0.0;
     for f in &frames {
-        sum += fresh.step(f).ita_thrust;
+        sum += flight::step(&mut exec, &mut bus, f).ita_thrust;
     }
     counting(false);
     assert!(sum > 0.0);
-    assert_eq!(allocs(), 0, "DFAC allocated during 3000 frames");
+    assert_eq!(
+        exec.evidence().groups[0].releases,
+        300,
+        "the LET correction ran"
+    );
+    assert_eq!(
+        allocs(),
+        0,
+        "the DFAC's task set allocated during 3000 frames"
+    );
 }
 
 #[test]
@@ -103,7 +122,11 @@ fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
     let run = format!("alloc-{}", std::process::id());
     let scn = dfac::scenario::Scenario::default_scenario();
     let mut plant = dfac_sim::Plant::new(&scn.plant, 3).unwrap();
-    let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config().unwrap()).unwrap();
+    let mut tasks = dfac_tasks::DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = dfac::flight::wire(&mut tasks);
+    let mut exec = dfac::flight::lockstep(dfac::flight::table(&mut wired, &mut view).unwrap());
+    let mut bus = dfac_tasks::Bus::default();
     let p = PlantSide::plant(&run, Link::WallClock).unwrap();
     let c = ControllerSide::controller(&run, Link::WallClock).unwrap();
     let monitor = Monitor::open(&run, "alloc").unwrap();
@@ -134,7 +157,7 @@ fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
         p.send_from(&s, 1).unwrap();
         take(true);
         let got = c.drain().unwrap().newest.expect("sensor frame");
-        let cmd = dfac.step(&got.frame);
+        let cmd = dfac::flight::step(&mut exec, &mut bus, &got.frame);
         rec.push(dfac::replay::Record {
             kind: dfac::replay::Kind::Measured,
             sensors: got.frame,

@@ -582,8 +582,8 @@ mod allocation {
 mod garbage {
     use dfac::scenario::Scenario;
     use dfac_ipc::{mode, SensorFrame};
-    use dfac_tasks::Dfac;
     use proptest::prelude::*;
+    use proptest::test_runner::TestCaseError;
 
     fn any_f64() -> impl Strategy<Value = f64> {
         prop_oneof![
@@ -635,13 +635,17 @@ mod garbage {
         fn garbage_never_gives_nan_or_out_of_range_commands(frames in prop::collection::vec(frame(), 1..40)) {
             let cfg = Scenario::default_scenario().dfac_config().unwrap();
             let n = cfg.nominal;
-            let mut d = Dfac::new(&cfg).unwrap();
-            for s in &frames {
-                let c = d.step(s);
-                prop_assert!(c.ita_thrust.is_finite() && c.ita_thrust >= n.ita_range[0] && c.ita_thrust <= n.ita_range[1]);
-                prop_assert!(c.mta_thrust.iter().all(|u| u.is_finite() && *u >= 0.0 && *u <= n.mta_max));
-                prop_assert!(c.mode == mode::DFAC || c.mode == mode::ACQUISITION || c.mode == mode::SAFE);
-            }
+            let (r, _) = dfac::flight::with_dfac(&cfg, |step| -> Result<(), TestCaseError> {
+                for s in &frames {
+                    let c = step(s);
+                    prop_assert!(c.ita_thrust.is_finite() && c.ita_thrust >= n.ita_range[0] && c.ita_thrust <= n.ita_range[1]);
+                    prop_assert!(c.mta_thrust.iter().all(|u| u.is_finite() && *u >= 0.0 && *u <= n.mta_max));
+                    prop_assert!(c.mode == mode::DFAC || c.mode == mode::ACQUISITION || c.mode == mode::SAFE);
+                }
+                Ok(())
+            })
+            .unwrap();
+            r?;
         }
     }
 }
@@ -1094,7 +1098,6 @@ mod faults {
     use dfac::scenario::{Overrides, Scenario};
     use dfac_sim::Plant;
     use dfac_tasks::dfac::health;
-    use dfac_tasks::Dfac;
 
     #[test]
     fn gps_outage_and_star_tracker_switch_are_ridden_through() {
@@ -1105,21 +1108,23 @@ mod faults {
                     [plant.atmosphere]\nsolar = \"mean\"\n";
         let scn = Scenario::load(Some((text, "faults")), &Overrides::default()).unwrap();
         let mut plant = Plant::new(&scn.plant, 4).unwrap();
-        let mut dfac = Dfac::new(&scn.dfac_config().unwrap()).unwrap();
         let (mut s, _) = plant.initial();
         let (mut lost, mut missing, mut switched) = (0u32, 0u32, 0u32);
         let mut worst_q: f64 = 0.0;
-        for i in 0..75_000u64 {
-            let c = dfac.step(&s);
-            lost += u32::from(c.health & health::GPS_LOST != 0);
-            missing += u32::from(c.health & health::STU_MISSING != 0);
-            switched += u32::from(c.health & health::STU_SWITCHED != 0);
-            let (s2, t) = plant.step(&c);
-            s = s2;
-            if i > 36_000 {
-                worst_q = t.euler.iter().fold(worst_q, |m, q| m.max(q.abs()));
+        let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+            for i in 0..75_000u64 {
+                let c = step(&s);
+                lost += u32::from(c.health & health::GPS_LOST != 0);
+                missing += u32::from(c.health & health::STU_MISSING != 0);
+                switched += u32::from(c.health & health::STU_SWITCHED != 0);
+                let (s2, t) = plant.step(&c);
+                s = s2;
+                if i > 36_000 {
+                    worst_q = t.euler.iter().fold(worst_q, |m, q| m.max(q.abs()));
+                }
             }
-        }
+        })
+        .unwrap();
         // GPS lost is raised 30 s into the outage and cleared by the first fix after it.
         assert!((2_600..=2_800).contains(&lost), "GPS_LOST frames {lost}");
         // The switch: one frame flags the new unit, 10 s (100 frames) run on prediction.
@@ -1140,7 +1145,6 @@ mod acquisition {
     use dfac_sim::Plant;
     use dfac_tasks::acquisition::Phase;
     use dfac_tasks::dfac::health;
-    use dfac_tasks::Dfac;
 
     /// One start-up, 3000 s: (max |q| per axis during acquisition, max |q| after the handover,
     /// handover frame, acquisition bias estimate, mean gradiometer angular error over 300-600 s).
@@ -1154,34 +1158,36 @@ mod acquisition {
         )
         .unwrap();
         let mut plant = Plant::new(&scn.plant, seed).unwrap();
-        let mut dfac = Dfac::new(&scn.dfac_config().unwrap()).unwrap();
         let (mut s, _) = plant.initial();
         let (mut during, mut after) = ([0.0f64; 3], 0.0f64);
         let mut handover = None;
         let mut grad_err = [0.0; 3];
-        for i in 0..30_000u64 {
-            let c = dfac.step(&s);
-            let acquiring = c.mode == mode::ACQUISITION;
-            assert_eq!(acquiring, c.health & health::ACQUISITION != 0);
-            if acquiring {
-                assert!(handover.is_none(), "acquisition again at frame {i}");
-            } else {
-                assert_eq!(c.mode, mode::DFAC, "frame {i}");
-                handover.get_or_insert(i);
-            }
-            let (s2, t) = plant.step(&c);
-            for k in 0..3 {
+        let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+            for i in 0..30_000u64 {
+                let c = step(&s);
+                let acquiring = c.mode == mode::ACQUISITION;
+                assert_eq!(acquiring, c.health & health::ACQUISITION != 0);
                 if acquiring {
-                    during[k] = during[k].max(t.euler[k].abs());
+                    assert!(handover.is_none(), "acquisition again at frame {i}");
                 } else {
-                    after = after.max(t.euler[k].abs());
+                    assert_eq!(c.mode, mode::DFAC, "frame {i}");
+                    handover.get_or_insert(i);
                 }
-                if (3_000..6_000).contains(&i) {
-                    grad_err[k] += (s2.grad_angular[k] - t.omega_dot[k]) / 3_000.0;
+                let (s2, t) = plant.step(&c);
+                for k in 0..3 {
+                    if acquiring {
+                        during[k] = during[k].max(t.euler[k].abs());
+                    } else {
+                        after = after.max(t.euler[k].abs());
+                    }
+                    if (3_000..6_000).contains(&i) {
+                        grad_err[k] += (s2.grad_angular[k] - t.omega_dot[k]) / 3_000.0;
+                    }
                 }
+                s = s2;
             }
-            s = s2;
-        }
+        })
+        .unwrap();
         let h = handover.expect("no handover to fine pointing");
         assert_eq!(dfac.counters().acquisition as u64, h);
         let a = dfac.acquisition().unwrap();
@@ -1201,8 +1207,9 @@ mod acquisition {
                 }
                 // The handover is bumpless: the fine loops take over within their own noise.
                 assert!(after < 200e-6, "{solar:?} seed {seed}: {after:e} rad after");
-                // 2400 s after ML2's start (the first frames wait for the GPS fix).
-                assert!((24_000..24_010).contains(&h), "handover at frame {h}");
+                // 2400 s after ML2's start, which waits for the first LORF reference: the fix
+                // of frame 2, corrected by the 1 Hz LET task released at 3 and visible at 13.
+                assert_eq!(h, 24_013, "handover at frame {h}");
                 // The bias learnt is the gradiometer's (the true angular acceleration is minus it).
                 for k in 0..3 {
                     assert!(
@@ -1221,14 +1228,16 @@ mod acquisition {
         let text = "[dfac.acquisition]\nenabled = false\n";
         let scn = Scenario::load(Some((text, "off")), &Overrides::default()).unwrap();
         let mut plant = Plant::new(&scn.plant, 1).unwrap();
-        let mut dfac = Dfac::new(&scn.dfac_config().unwrap()).unwrap();
         let (mut s, _) = plant.initial();
-        for _ in 0..100 {
-            let c = dfac.step(&s);
-            assert_eq!(c.mode, mode::DFAC);
-            assert_eq!(c.health & (health::ACQUISITION | health::FINE_SHADOW), 0);
-            s = plant.step(&c).0;
-        }
+        let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+            for _ in 0..100 {
+                let c = step(&s);
+                assert_eq!(c.mode, mode::DFAC);
+                assert_eq!(c.health & (health::ACQUISITION | health::FINE_SHADOW), 0);
+                s = plant.step(&c).0;
+            }
+        })
+        .unwrap();
         assert_eq!(dfac.counters().acquisition, 0);
         assert!(dfac.acquisition().is_none());
     }
@@ -1733,19 +1742,21 @@ mod replay {
         let dir = temp_dir("replay-diff");
         let scn = Scenario::default_scenario();
         let mut plant = dfac_sim::Plant::new(&scn.plant, 1).unwrap();
-        let mut dfac = dfac_tasks::Dfac::new(&scn.dfac_config().unwrap()).unwrap();
         let path = dir.join("diff.log");
         let mut rec = Recorder::create(&path, &scn.to_toml()).unwrap();
         let (mut s, _) = plant.initial();
-        for i in 0..50u64 {
-            let mut c = dfac.step(&s);
-            let next = plant.step(&c).0;
-            if i == 37 {
-                c.mta_thrust[3] += 1e-12;
+        dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+            for i in 0..50u64 {
+                let mut c = step(&s);
+                let next = plant.step(&c).0;
+                if i == 37 {
+                    c.mta_thrust[3] += 1e-12;
+                }
+                rec.record(&s, &c).unwrap();
+                s = next;
             }
-            rec.record(&s, &c).unwrap();
-            s = next;
-        }
+        })
+        .unwrap();
         rec.finish().unwrap();
         let r = replay(&path).unwrap();
         assert_eq!(r.frames, 50);

@@ -370,7 +370,9 @@ pub struct Hygiene {
 }
 
 impl DfacTask for Hygiene {
-    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+    fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        // The executive's frame is the DFAC's time base: the sensor frame's own number is
+        // data (it is echoed in the command), never trusted as a time.
         let s = &bus.sensors;
         let mut health = 0u32;
         let grad_linear = if s.valid & sensor_valid::GRAD_LINEAR != 0 {
@@ -405,14 +407,14 @@ impl DfacTask for Hygiene {
                 && lag.is_finite()
                 && lag > -0.5
                 && lag < (crate::ml3::HISTORY as f64 - 0.5)
-                && libm::round(lag) as u64 <= s.frame;
+                && libm::round(lag) as u64 <= frame;
             if ok {
                 bus.fix = Some(Fix {
-                    arrived: s.frame,
-                    tag: s.frame - libm::round(lag) as u64,
+                    arrived: frame,
+                    tag: frame - libm::round(lag) as u64,
                     pv: Pv { r, v },
                 });
-                self.last_gps_frame = Some(s.frame);
+                self.last_gps_frame = Some(frame);
             } else {
                 health |= health::GPS_REJECTED;
                 self.counters.gps_rejected += 1;
@@ -443,7 +445,7 @@ impl DfacTask for Hygiene {
         self.stu_unit = Some(s.stu_unit);
         if self
             .last_gps_frame
-            .is_some_and(|f| s.frame.saturating_sub(f) > GPS_TIMEOUT_FRAMES)
+            .is_some_and(|f| frame.saturating_sub(f) > GPS_TIMEOUT_FRAMES)
         {
             health |= health::GPS_LOST;
         }
@@ -987,26 +989,36 @@ impl DfacTasks {
         schedule(&self.nominal)
     }
 
-    /// The tasks with their rows of the schedule table, in the table's order.
-    pub fn table(&mut self) -> [(TaskDecl, &mut dyn DfacTask); N_TASKS] {
+    /// The tasks with their rows of the schedule table, in the table's order: the 10 Hz
+    /// chain, then the LET correction (separately: it is the one that may run on a thread of
+    /// its own).
+    #[allow(clippy::type_complexity)]
+    pub fn table(
+        &mut self,
+    ) -> (
+        [(TaskDecl, &mut dyn DfacTask); N_TASKS - 1],
+        (TaskDecl, &mut Ml3CorrectionTask),
+    ) {
         let s = self.schedule();
         let [l0, l1, l2, a0, a1, a2] = &mut self.ml1;
-        [
-            (s[0], &mut self.hygiene as &mut dyn DfacTask),
-            (s[1], &mut self.ml3_propagation),
-            (s[2], l0),
-            (s[3], l1),
-            (s[4], l2),
-            (s[5], a0),
-            (s[6], a1),
-            (s[7], a2),
-            (s[8], &mut self.ml2),
-            (s[9], &mut self.attitude_law),
-            (s[10], &mut self.drag_free),
-            (s[11], &mut self.allocation),
-            (s[12], &mut self.output),
+        (
+            [
+                (s[0], &mut self.hygiene as &mut dyn DfacTask),
+                (s[1], &mut self.ml3_propagation),
+                (s[2], l0),
+                (s[3], l1),
+                (s[4], l2),
+                (s[5], a0),
+                (s[6], a1),
+                (s[7], a2),
+                (s[8], &mut self.ml2),
+                (s[9], &mut self.attitude_law),
+                (s[10], &mut self.drag_free),
+                (s[11], &mut self.allocation),
+                (s[12], &mut self.output),
+            ],
             (s[13], &mut self.ml3_correction),
-        ]
+        )
     }
 }
 
@@ -1018,6 +1030,11 @@ pub fn correction_release(n: &Nominal) -> (u32, u32) {
     let period = frames(n.gps_period);
     let latency = libm::round(n.gps_latency / n.t).clamp(0.0, 1e6) as u32;
     (period, (latency + 1) % period)
+}
+
+/// The nominal data a task set was built with.
+pub fn nominal_of(t: &DfacTasks) -> Nominal {
+    t.nominal
 }
 
 /// The DFAC's schedule table for nominal data `n` (see [`DfacTasks::schedule`]).

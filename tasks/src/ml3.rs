@@ -130,7 +130,8 @@ pub struct Ml3Correction {
 /// Why the correction could not use a fix.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CorrectionError {
-    /// The fix's measurement instant is older than the ring of corrected states.
+    /// The fix's measurement instant is older than the ring of corrected states (or after
+    /// the release: not a measurement of the past).
     TooOld,
     /// The latency plus the period do not fit in the ring.
     Period,
@@ -176,6 +177,9 @@ impl Ml3Correction {
         self.used = Some(fix.arrived);
         let deadline = frame + self.period;
         let tag = fix.tag;
+        if tag > frame {
+            return Err(CorrectionError::TooOld);
+        }
         let s = if self.ready {
             // Bring the ring forward to the tag on the model (what the propagation did too).
             while self.last < tag {

@@ -1,11 +1,13 @@
 //! A `#![no_std]` consumer of `dfac-tasks` (see Cargo.toml): builds the DFAC from a
-//! configuration and steps it on a sensor frame, with no allocator and no std.
+//! configuration and steps its task set (the 10 Hz chain, and the LET correction with its
+//! sample and publish) on a sensor frame, with no allocator and no std.
 #![no_std]
 #![forbid(unsafe_code)]
 
 use dfac_ipc::{CommandFrame, SensorFrame, N_MTA};
+use dfac_tasks::dfac::names;
 use dfac_tasks::gains::EigenvalueSets;
-use dfac_tasks::{Dfac, DfacConfig, Nominal};
+use dfac_tasks::{Bus, DfacConfig, DfacTask, DfacTasks, Nominal};
 
 /// The target's panic: stop (a flight build would reset into safe mode).
 #[panic_handler]
@@ -32,6 +34,7 @@ pub fn step(
         nominal: Nominal {
             t: 0.1,
             gps_period: 1.0,
+            gps_latency: 0.2,
             mass: 1050.0,
             inertia: [173.8, 2823.9, 2796.6],
             b_ita: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -42,10 +45,24 @@ pub fn step(
             ita_resolution: 12e-6,
         },
     };
-    let mut dfac = Dfac::new(&cfg).ok()?;
+    let mut tasks = DfacTasks::new(&cfg).ok()?;
+    let (mut bus, mut view) = (Bus::default(), Bus::default());
     let mut c = None;
-    for _ in 0..frames {
-        c = Some(dfac.step(s));
+    for k in 0..u64::from(frames) {
+        let (chain, (corr_decl, corr)) = tasks.table();
+        let released = k % u64::from(corr_decl.period) == u64::from(corr_decl.offset);
+        if released {
+            Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+            Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+        }
+        bus.sensors = *s;
+        for (_, t) in chain {
+            t.run(k, &mut bus).ok()?;
+        }
+        if released {
+            let _ = corr.run(k, &mut view);
+        }
+        c = Some(bus.command);
     }
     c
 }

@@ -1,0 +1,138 @@
+//! The DFAC's task set on the executive: the one place where the schedule table of
+//! `dfac_tasks::dfac::SCHEDULE` becomes a task table, for every command that runs the DFAC
+//! (`run`, `pil` controller in lockstep and on the wall clock, `replay`, `timing`).
+
+use std::time::Duration;
+
+use anyhow::Context;
+use dfac_executive::{
+    Clock, Config, CpuTime, Executive, LetIo, OnError, Task, TaskError, TaskSpec, TaskTable,
+};
+use dfac_ipc::CommandFrame;
+use dfac_tasks::dfac::{Fault, Ml3CorrectionTask, OnFault, TaskDecl, N_TASKS};
+use dfac_tasks::{Bus, DfacTask, DfacTasks};
+
+/// Capacity of the task tables built here: the DFAC's tasks and a few of the caller's.
+pub const CAPACITY: usize = 20;
+
+/// A DFAC task as an executive task (a `Fault` becomes a `TaskError`).
+pub struct Adapter<'a, T: ?Sized>(&'a mut T);
+
+impl<T: DfacTask + ?Sized> Task<Bus> for Adapter<'_, T> {
+    #[inline]
+    fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), TaskError> {
+        self.0
+            .run(frame, bus)
+            .map_err(|Fault(what)| TaskError(what))
+    }
+}
+
+/// The DFAC's tasks with their schedule rows, ready to be put in a table.
+pub struct Wired<'a> {
+    chain: Vec<(TaskDecl, Adapter<'a, dyn DfacTask + 'a>)>,
+    correction: (TaskDecl, Adapter<'a, Ml3CorrectionTask>),
+}
+
+/// Borrows the tasks for a table.
+pub fn wire(tasks: &mut DfacTasks) -> Wired<'_> {
+    let (chain, (d, c)) = tasks.table();
+    Wired {
+        chain: chain.into_iter().map(|(d, t)| (d, Adapter(t))).collect(),
+        correction: (d, Adapter(c)),
+    }
+}
+
+/// The executive's spec of a schedule row.
+pub fn spec(d: &TaskDecl) -> TaskSpec {
+    TaskSpec::new(d.name, d.period)
+        .offset(d.offset)
+        .budget(Duration::from_nanos(d.budget_ns))
+        .on_error(match d.on_fault {
+            OnFault::Skip => OnError::Skip,
+            OnFault::SafeMode => OnError::SafeMode,
+        })
+}
+
+/// The LET correction's inputs and outputs.
+pub const LET_IO: LetIo<Bus> = LetIo {
+    sample: Bus::sample,
+    publish: Bus::publish,
+};
+
+/// A builder with the DFAC's tasks declared (the caller may add its own before building:
+/// rate-monotonic order puts them after the 10 Hz chain only if their period is longer;
+/// declared before, a period-1 task of the caller runs first).
+pub fn declare<'b>(
+    mut b: dfac_executive::task::TableBuilder<'b, Bus, CAPACITY>,
+    w: &'b mut Wired<'_>,
+    view: &'b mut Bus,
+) -> dfac_executive::task::TableBuilder<'b, Bus, CAPACITY> {
+    for (d, t) in w.chain.iter_mut() {
+        b = b.task(spec(d), t);
+    }
+    let (d, t) = &mut w.correction;
+    b.let_task(spec(d), t, view, LET_IO)
+}
+
+/// The DFAC's task table alone.
+pub fn table<'b>(
+    w: &'b mut Wired<'_>,
+    view: &'b mut Bus,
+) -> anyhow::Result<TaskTable<'b, Bus, CAPACITY>> {
+    declare(TaskTable::builder(), w, view)
+        .build()
+        .context("building the DFAC's task table")
+}
+
+/// The executive of a lockstep run on `table`: wall time per task only (thread CPU time
+/// costs a system call per task, ~0.2 us here, comparable to a DFAC task; `dfac timing`
+/// measures it).
+pub fn lockstep<'b>(
+    table: TaskTable<'b, Bus, CAPACITY>,
+) -> Executive<'b, Bus, dfac_executive::Lockstep, CAPACITY> {
+    let config = Config {
+        cpu_time: CpuTime::Off,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, dfac_executive::Lockstep::new(), config);
+    exec.start();
+    exec
+}
+
+/// One DFAC frame on `exec`: the sensor frame in, the command out (the safe-mode command once
+/// a task's fault latched safe mode).
+#[inline]
+pub fn step<C: Clock>(
+    exec: &mut Executive<'_, Bus, C, CAPACITY>,
+    bus: &mut Bus,
+    s: &dfac_ipc::SensorFrame,
+) -> CommandFrame {
+    bus.sensors = *s;
+    let o = exec.run_frame(bus);
+    if o.safe_mode {
+        bus.safe
+    } else {
+        bus.command
+    }
+}
+
+/// The number of DFAC tasks (for tests and reports).
+pub const DFAC_TASKS: usize = N_TASKS;
+
+/// Runs `body` with a step function of a fresh DFAC (its task set on a lockstep executive),
+/// and gives back the result and the tasks (for their counters and states) afterwards.
+pub fn with_dfac<R>(
+    cfg: &dfac_tasks::DfacConfig,
+    body: impl FnOnce(&mut dyn FnMut(&dfac_ipc::SensorFrame) -> CommandFrame) -> R,
+) -> anyhow::Result<(R, DfacTasks)> {
+    let mut tasks = DfacTasks::new(cfg).context("building the DFAC")?;
+    let mut view = Bus::default();
+    let r = {
+        let mut wired = wire(&mut tasks);
+        let mut exec = lockstep(table(&mut wired, &mut view)?);
+        let mut bus = Bus::default();
+        let mut step = |s: &dfac_ipc::SensorFrame| step(&mut exec, &mut bus, s);
+        body(&mut step)
+    };
+    Ok((r, tasks))
+}
