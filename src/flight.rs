@@ -12,6 +12,12 @@ use dfac_ipc::CommandFrame;
 use dfac_tasks::dfac::{Fault, Ml3CorrectionTask, OnFault, TaskDecl, N_TASKS};
 use dfac_tasks::{Bus, DfacTask, DfacTasks};
 
+/// The 10 Hz chain's constrained deadline as a fraction of the frame: the command must be
+/// out within 20 ms of the release at the flight frame. The embedded model holds each command
+/// over its frame (the one-sample delay of eq. 16); a command 0.2 T late shifts that hold by a
+/// phase of 0.2 x 360 deg x f T, 0.7 deg at the 0.1 Hz measurement bandwidth.
+pub const CHAIN_DEADLINE_FRACTION: f64 = 0.2;
+
 /// Capacity of the task tables built here: the DFAC's tasks and a few of the caller's.
 pub const CAPACITY: usize = 20;
 
@@ -90,8 +96,10 @@ pub fn table<'b>(
 pub fn lockstep<'b>(
     table: TaskTable<'b, Bus, CAPACITY>,
 ) -> Executive<'b, Bus, dfac_executive::Lockstep, CAPACITY> {
+    let period = Config::default().period.get();
     let config = Config {
         cpu_time: CpuTime::Off,
+        chain_deadline: Some(period.mul_f64(CHAIN_DEADLINE_FRACTION)),
         ..Config::default()
     };
     let mut exec = Executive::new(table, dfac_executive::Lockstep::new(), config);

@@ -91,7 +91,7 @@ struct Bus {
 pub use dfac_tasks::dfac::Counters as DfacCounters;
 
 /// The control law a run closes around the plant when it is not the DFAC's task set in this
-/// process (which runs on its own executive, see [`run`]).
+/// process (which runs on its own executive, see [`closed_loop`]).
 pub enum Law {
     /// Open loop.
     Open(OpenLoop),

@@ -520,6 +520,7 @@ fn drive<B: Send>(
         cpu_time: CpuTime::PerTask,
         samples_per_task: samples,
         trace_frames: TRACE_FRAMES,
+        chain_deadline: Some(period.mul_f64(crate::flight::CHAIN_DEADLINE_FRACTION)),
         ..Config::default()
     };
     // The logger thread is started before the real-time set-up so that it keeps the default
@@ -1059,6 +1060,50 @@ pub fn timing_section(r: &TimingReport) -> String {
         c.telemetry_dropped,
         c.log_suppressed
     );
+    if !r.groups.is_empty() {
+        s.push_str("### Rate groups\n\nThe dispatcher's frame runs the direct tasks (the 10 Hz chain) in precedence order; each LET task runs on its view, sampled at its release and published at its deadline (its next release), on its own thread below the dispatcher in the preemptive mode.\n\n");
+        s.push_str("| group | period (frames) | offset | OS prio | deadline ms | releases | deadline misses | cycle slips | latency p50 us | latency max us | response p99 us | response max us |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        for g in &r.groups {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                g.name,
+                g.period_frames,
+                g.offset_frames,
+                g.priority,
+                g.deadline_ns as f64 / 1e6,
+                g.releases,
+                g.deadline_misses,
+                g.cycle_slips,
+                us(g.release_latency.p50_ns),
+                us(g.release_latency.max_ns),
+                us(g.response.p99_ns),
+                us(g.response.max_ns),
+            );
+        }
+        s.push('\n');
+    }
+    for a in &r.rta_groups {
+        let _ = writeln!(
+            s,
+            "### RTA of the rate groups with preemption ({}): {}\n\nR = C(chain up to the task) + sum over higher groups of ceil(R / T_h) C_h, from the group's release, against the group's deadline.\n\n| group | deadline us | task | C us | R us | meets |\n|---|---|---|---|---|---|",
+            a.basis,
+            if a.schedulable { "schedulable" } else { "NOT schedulable" }
+        );
+        for (g, d, tasks) in &a.groups {
+            for (n, c, r, m) in tasks {
+                let _ = writeln!(
+                    s,
+                    "| {g} | {} | {n} | {} | {} | {} |",
+                    us(*d),
+                    us(*c),
+                    us(*r),
+                    if *m { "yes" } else { "NO" }
+                );
+            }
+        }
+        s.push('\n');
+    }
     s.push_str("### Per task: execution time (wall clock, includes the executive's dispatch and measurement)\n\n");
     s.push_str("| task | prio | period (frames) | releases | min us | p50 us | p99 us | p99.99 us | max us | CPU p50 us | CPU max us | budget us | over budget |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");

@@ -83,6 +83,9 @@ pub struct Config {
     pub telemetry_every: u64,
     /// Record a schedule trace of the first this many frames; 0 = none (default).
     pub trace_frames: u64,
+    /// Constrained deadline of the dispatcher's frame (the direct tasks' chain), from the
+    /// release, for the response-time analysis (default: the frame period).
+    pub chain_deadline: Option<Duration>,
 }
 
 impl Default for Config {
@@ -96,6 +99,7 @@ impl Default for Config {
             log_every: 100,
             telemetry_every: 0,
             trace_frames: 0,
+            chain_deadline: None,
         }
     }
 }

@@ -174,6 +174,52 @@ pub struct TimingReport {
     pub rta_budget: Option<Schedulability>,
     /// Real-time set-up obtained, when the caller attaches it.
     pub rt: Option<RtReport>,
+    /// The rate groups: the dispatcher's frame (direct tasks), then one per LET task.
+    #[serde(default)]
+    pub groups: Vec<GroupTiming>,
+    /// Response-time analysis of the rate groups with preemption (measured maxima, then
+    /// budgets): per group and task, the worst response from the group's release.
+    #[serde(default)]
+    pub rta_groups: Vec<GroupRta>,
+}
+
+/// One rate group's evidence.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GroupTiming {
+    /// Group name (the dispatcher's frame, or the LET task).
+    pub name: String,
+    /// Period, frames.
+    pub period_frames: u32,
+    /// Offset, frames.
+    pub offset_frames: u32,
+    /// OS priority (SCHED_FIFO; 0 = default policy).
+    pub priority: i32,
+    /// Deadline from the release, ns.
+    pub deadline_ns: u64,
+    /// Releases.
+    pub releases: u64,
+    /// Deadline misses (LET: output not published).
+    pub deadline_misses: u64,
+    /// Releases not made because the previous job still ran.
+    pub cycle_slips: u64,
+    /// Release latency.
+    pub release_latency: Distribution,
+    /// Response time from the release.
+    pub response: Distribution,
+}
+
+/// One group's RTA: name, deadline ns, per task (name, C ns, worst response ns, meets).
+pub type GroupRtaRow = (String, u64, Vec<(String, u64, u64, bool)>);
+
+/// The RTA of the rate groups on one basis.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GroupRta {
+    /// `measured_max` or `budget`.
+    pub basis: String,
+    /// Per group: name, deadline, and per task (name, C, worst response, meets).
+    pub groups: Vec<GroupRtaRow>,
+    /// Every task meets its group's deadline.
+    pub schedulable: bool,
 }
 
 impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
@@ -219,7 +265,91 @@ impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
             let b = with(&|i| budget(i).unwrap_or(u64::MAX));
             Schedulability::analyse("budget", frame_ns, &b)
         });
+        let direct = self.table().direct_len();
+        let prios = self.priorities();
+        let chain_deadline = self.config().chain_deadline.map_or(frame_ns, |d| {
+            u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+        });
+        let mut groups = vec![GroupTiming {
+            name: "frame (direct tasks)".into(),
+            period_frames: 1,
+            offset_frames: 0,
+            priority: prios.first().copied().unwrap_or(0),
+            deadline_ns: chain_deadline,
+            releases: ev.counters.frames,
+            deadline_misses: 0,
+            cycle_slips: ev.counters.skipped,
+            release_latency: Distribution::of(&ev.latency),
+            response: Distribution::of(&ev.response),
+        }];
+        for (j, g) in ev.groups.iter().enumerate() {
+            let s = &specs[direct + j];
+            groups.push(GroupTiming {
+                name: s.name().to_string(),
+                period_frames: s.period(),
+                offset_frames: s.phase(),
+                priority: prios.get(j + 1).copied().unwrap_or(0),
+                deadline_ns: frame_ns.saturating_mul(u64::from(s.period())),
+                releases: g.releases,
+                deadline_misses: g.deadline_misses,
+                cycle_slips: g.cycle_slips,
+                release_latency: Distribution::of(&g.latency),
+                response: Distribution::of(&g.response),
+            });
+        }
+        // RTA: the dispatcher's frame is the highest-priority group (its worst frame: every
+        // direct task released), each LET task a group below it in rate-monotonic order.
+        let rta = |basis: &str, c: &dyn Fn(usize) -> Option<u64>| -> Option<GroupRta> {
+            let mut gs = vec![rta::RtaGroup {
+                name: "frame".into(),
+                period: frame_ns,
+                deadline: chain_deadline,
+                tasks: (0..direct)
+                    .map(|i| Some((specs[i].name().to_string(), c(i)?)))
+                    .collect::<Option<Vec<_>>>()?,
+            }];
+            for j in 0..ev.groups.len() {
+                let s = &specs[direct + j];
+                let t = frame_ns.saturating_mul(u64::from(s.period()));
+                gs.push(rta::RtaGroup {
+                    name: s.name().to_string(),
+                    period: t,
+                    deadline: t,
+                    tasks: vec![(s.name().to_string(), c(direct + j)?)],
+                });
+            }
+            let r = rta::group_response_times(&gs);
+            let groups: Vec<_> = gs
+                .iter()
+                .zip(&r)
+                .map(|(g, rs)| {
+                    (
+                        g.name.clone(),
+                        g.deadline,
+                        g.tasks
+                            .iter()
+                            .zip(rs)
+                            .map(|((n, c), r)| (n.clone(), *c, r.value(), r.meets()))
+                            .collect(),
+                    )
+                })
+                .collect();
+            Some(GroupRta {
+                basis: basis.into(),
+                schedulable: r.iter().flatten().all(|x| x.meets()),
+                groups,
+            })
+        };
+        let rta_groups: Vec<GroupRta> = [
+            rta("measured_max", &|i| Some(tasks[i].exec_wall.max_ns)),
+            rta("budget", &|i| budget(i)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
         TimingReport {
+            groups,
+            rta_groups,
             clock: self.clock().kind(),
             frame_period_ns: frame_ns,
             overrun_policy: self.config().overrun,

@@ -574,8 +574,8 @@ impl DfacTask for Ml2Task {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
         // Embedded-model update with what the previous frame applied, and its known inputs.
         if let (Some(ml2), Some(a)) = (self.ml2.as_mut(), &bus.applied) {
-            for c in 0..3 {
-                ml2[c].update(a.attitude[c], a.kin[c]);
+            for (c, axis) in ml2.iter_mut().enumerate() {
+                axis.update(a.attitude[c], a.kin[c]);
             }
             if let Some(acq) = self.acquisition.as_mut() {
                 acq.update(a.attitude, a.kin);
