@@ -1,5 +1,5 @@
 //! The DFAC's task set on the executive: the one place where the schedule table of
-//! `dfac_tasks::dfac::SCHEDULE` becomes a task table, for every command that runs the DFAC
+//! `dfac_tasks::dfac::schedule` becomes a task table, for every command that runs the DFAC
 //! (`run`, `pil` controller in lockstep and on the wall clock, `replay`, `timing`).
 
 use std::time::Duration;

@@ -1,5 +1,5 @@
 //! The DFAC as a task set (paper sections IV-V): plain structs, each with its own inputs and
-//! outputs on the [`Bus`], declared with their rate in one [`SCHEDULE`] table.
+//! outputs on the [`Bus`], declared with their rate in one table ([`schedule`]).
 //!
 //! The 10 Hz chain, in precedence order (ARCHITECTURE.md data flow): input hygiene -> ML3
 //! propagation and the LORF reference -> ML1, one task per gradiometer axis (6) -> ML2 (three
