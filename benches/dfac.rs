@@ -79,6 +79,60 @@ fn by_hand(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
     sum
 }
 
+/// Task `which` of the table (0..13 the 10 Hz chain, 13 the LET correction) timed alone over
+/// `releases` of its releases, the whole set run by hand around it from a fresh copy (the
+/// recording replayed as often as needed, restamped so the time base stays continuous). The
+/// two clock reads around the task (~2 x 20 ns here) are inside the figure.
+fn one_task(start: &DfacTasks, frames: &[SensorFrame], which: usize, releases: u64) -> Duration {
+    let mut t = start.clone();
+    let (period, offset) = dfac_tasks::dfac::correction_release(&dfac_tasks::dfac::nominal_of(&t));
+    let (mut bus, mut view) = (Bus::default(), Bus::default());
+    let mut pending = false;
+    let mut total = Duration::ZERO;
+    let mut done = 0;
+    let n = frames.len() as u64;
+    let mut k = 0u64;
+    while done < releases {
+        let mut s = frames[(k % n) as usize];
+        let shift = (k - k % n) as f64 * dfac_ipc::FRAME_PERIOD_S;
+        s.frame = k;
+        s.time += shift;
+        s.gps_time += shift;
+        let (chain, (_, corr)) = t.table();
+        let released = k % u64::from(period) == u64::from(offset);
+        if released {
+            if pending {
+                Bus::publish(dfac_tasks::dfac::names::ML3_CORRECTION, &mut bus, &view);
+            }
+            Bus::sample(dfac_tasks::dfac::names::ML3_CORRECTION, &mut view, &bus);
+            pending = true;
+        }
+        bus.sensors = s;
+        for (i, (_, task)) in chain.into_iter().enumerate() {
+            if i == which {
+                let t0 = Instant::now();
+                let _ = black_box(task.run(k, black_box(&mut bus)));
+                total += t0.elapsed();
+                done += 1;
+            } else {
+                let _ = task.run(k, &mut bus);
+            }
+        }
+        if released {
+            if which == 13 {
+                let t0 = Instant::now();
+                let _ = black_box(corr.run(k, black_box(&mut view)));
+                total += t0.elapsed();
+                done += 1;
+            } else {
+                let _ = corr.run(k, &mut view);
+            }
+        }
+        k += 1;
+    }
+    total
+}
+
 /// The task set on the lockstep executive (wall time per task measured, as in `dfac run`).
 fn on_executive(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
     let mut view = Bus::default();
@@ -127,6 +181,12 @@ fn dfac(c: &mut Criterion) {
     g.bench_function("task set per frame, on the lockstep executive", |b| {
         b.iter_custom(|n| replay(&start, &frames, n, on_executive))
     });
+    let names: Vec<&str> = start.schedule().iter().map(|d| d.name).collect();
+    for (which, name) in names.iter().enumerate() {
+        g.bench_function(format!("task {name}"), |b| {
+            b.iter_custom(|n| one_task(&start, &frames, which, n))
+        });
+    }
 
     let cfg = Scenario::default_scenario().dfac_config().unwrap();
     let alloc = Allocator::new(cfg.nominal.b_mta, cfg.nominal.mta_max).unwrap();

@@ -66,8 +66,8 @@ struct WallArgs {
     faults: Faults,
 }
 
-/// Fault injection at the plant of a wall-clock PIL run.
-#[derive(clap::Args, Clone, Copy)]
+/// Fault injection in a wall-clock PIL run.
+#[derive(clap::Args, Clone)]
 struct Faults {
     /// Wall clock: the plant does not publish sensor frames FIRST..LAST (inclusive), a lost
     /// link.
@@ -76,6 +76,11 @@ struct Faults {
     /// Wall clock: the plant wakes MS late at frame FRAME (as if preempted).
     #[arg(long, value_name = "FRAME:MS", value_parser = frame_ms)]
     late_plant: Option<[u64; 2]>,
+    /// Wall clock: the controller's DFAC task TASK busy-waits MS more milliseconds, in every
+    /// release or only in the release of frame FRAME (repeatable, at most four); e.g.
+    /// `ml3_correction:150` (preempted by the 10 Hz chain: no 10 Hz deadline is missed).
+    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = dfac::timing::parse_overrun)]
+    overrun: Vec<dfac::timing::Overrun>,
 }
 
 /// Longest spin before blocking, us: beyond it the peer's death would go unnoticed for as long,
@@ -181,6 +186,7 @@ impl WallArgs {
             },
             drop_sensor_frames: self.faults.drop_sensor_frames,
             late_plant: self.faults.late_plant,
+            overrun: self.faults.overrun.clone(),
         }))
     }
 }
@@ -840,6 +846,10 @@ fn pil(
         "--record".into(),
         out_dir.join("sensors.log").display().to_string(),
     ]);
+    for o in wall.as_ref().map_or(&[][..], |w| &w.faults.overrun[..]) {
+        let at = o.frame.map_or(String::new(), |f| format!("@{f}"));
+        controller_wall.extend(["--overrun".into(), format!("{}:{}{at}", o.task, o.ms)]);
+    }
     let mut controller = spawn("controller", &controller_wall).inspect_err(|_| {
         // Nothing is written yet.
         let _ = std::fs::remove_dir(&out_dir);

@@ -58,7 +58,8 @@ use dfac_executive::evidence::NsHistogram;
 use dfac_executive::report::Distribution;
 use dfac_executive::rt::{self, RtConfig};
 use dfac_executive::{
-    Config, CpuTime, Executive, Monotonic, OverrunPolicy, TaskSpec, TaskTable, TimingReport,
+    Config, CpuTime, Executive, Monotonic, OverrunPolicy, Preemption, TaskSpec, TaskTable,
+    TimingReport,
 };
 use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide, Received};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S};
@@ -81,7 +82,7 @@ pub const WATCH_EVERY: Duration = Duration::from_millis(10);
 const HIST_MAX_NS: u64 = 10_000_000_000;
 
 /// The wall-clock set-up of one side.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WallClock {
     /// Frame 0's release on `CLOCK_MONOTONIC`, ns (the same for both sides).
     pub epoch_ns: u64,
@@ -97,6 +98,9 @@ pub struct WallClock {
     /// Fault injection at the plant: at release `[frame, ms]` the plant wakes `ms` late (as if
     /// preempted), to exercise the late-frame policies of both sides.
     pub late_plant: Option<[u64; 2]>,
+    /// Overrun injection in the controller's DFAC tasks (`--overrun TASK:MS[@FRAME]`).
+    #[serde(default)]
+    pub overrun: Vec<crate::timing::Overrun>,
 }
 
 impl WallClock {
@@ -428,7 +432,7 @@ pub fn plant(
         counters: None,
         timing,
         link: Some(PlantLink {
-            wall_clock: *wc,
+            wall_clock: wc.clone(),
             commands: counters,
             end_to_end: Distribution::of(&e2e),
             sample_to_command: Distribution::of(&s2c),
@@ -574,139 +578,161 @@ pub fn controller(
     let mut stu_unit = 0u32;
     let mut error: Option<anyhow::Error> = None;
 
-    let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
-        if error.is_some() || k >= n {
-            return;
-        }
-        let d = match side.drain() {
-            Ok(d) => d,
-            Err(e) => {
-                *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
-                return;
-            }
-        };
-        // What arrived since the last release, in order; frames already taken are repeats.
-        let mut got: [Option<Received<SensorFrame>>; 2] = [None, None];
-        for (slot, r) in [d.previous, d.newest].into_iter().enumerate() {
-            let Some(r) = r else { continue };
-            let f = r.frame.frame;
-            if last_taken.is_some_and(|l| f <= l) {
-                link.sensors.repeated += 1;
-                continue;
-            }
-            link.sensors.gap_frames += f - last_taken.map_or(0, |l| l + 1);
-            last_taken = Some(f);
-            got[slot] = Some(r);
-        }
-        let newest = got.iter().flatten().map(|r| r.frame.frame).max();
-        // Answer up to the newest frame number known (k, or later if this release is late);
-        // never a frame already answered.
-        let first = stepped.map_or(0, |s| s + 1);
-        let target = newest.map_or(k, |f| f.max(k));
-        if target < first {
-            return; // frame k was answered at an earlier, late-running release
-        }
-        link.sensors.superseded += u64::from(d.superseded);
-        let frame_of = |j: u64| got.iter().flatten().find(|r| r.frame.frame == j).copied();
-        if let Some(r) = frame_of(k) {
-            link.sensors.fresh += 1;
-            age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
-        } else if newest.is_some_and(|f| f > k) {
-            link.sensors.ahead += 1;
-        } else if newest.is_some() {
-            link.sensors.stale += 1;
-        } else {
-            link.sensors.missing += 1;
-        }
-        let measured_any = (first..=target).any(|j| frame_of(j).is_some());
-        without_fresh = if measured_any { 0 } else { without_fresh + 1 };
-        let peer = watch.state();
-        let peer_lost = !matches!(peer, PeerState::Alive | PeerState::Unknown);
-        if link.safe_from_frame.is_none() && (without_fresh >= SAFE_AFTER || peer_lost) {
-            link.safe_from_frame = Some(target);
-        }
-        let empty = |frame: u64, stu_unit: u32| SensorFrame {
-            frame,
-            time: frame as f64 * FRAME_PERIOD_S,
-            stu_unit,
-            ..SensorFrame::default()
-        };
-        let mut push = |kind: Kind, s: SensorFrame, c: CommandFrame| {
-            if let Some(r) = recorder.as_mut() {
-                r.push(Record {
-                    kind,
-                    sensors: s,
-                    command: c,
-                });
-            }
-        };
-        let (command, origin) = if link.safe_from_frame.is_some() {
-            let c = dfac_tasks::dfac::safe_command(
-                &dbus.command,
-                target,
-                target as f64 * FRAME_PERIOD_S,
-            );
-            link.safe += 1;
-            push(Kind::Safe, empty(target, stu_unit), c);
-            (c, 0)
-        } else {
-            // Every frame number from the last answered to the target, so the DFAC's time
-            // base never slips: on the frame received, or predicted on an empty one. Only
-            // the target's command is sent (the others' instants have passed).
-            let mut last = (CommandFrame::default(), 0);
-            for j in first..=target {
-                let (s, kind, origin) = match frame_of(j) {
-                    Some(r) => {
-                        stu_unit = r.frame.stu_unit;
-                        (r.frame, Kind::Measured, r.stamp.origin_ns)
-                    }
-                    None => (empty(j, stu_unit), Kind::Predicted, 0),
-                };
-                let c = crate::flight::step(&mut dfac, &mut dbus, &s);
-                match kind {
-                    Kind::Measured => link.measured += 1,
-                    _ => link.predicted += 1,
-                }
-                push(kind, s, c);
-                last = (c, origin);
-            }
-            last
-        };
-        stepped = Some(target);
-        commands.push(command);
-        let sent = side.send_from(&command, origin);
-        if peer_lost {
-            *error = Some(anyhow::Error::new(side.gone(peer)).context(format!(
-                "safe mode from frame {} (ITA held at {:.3} mN, MTAs zero)",
-                link.safe_from_frame.unwrap_or(target),
-                command.ita_thrust * 1e3
-            )));
-        } else if let Err(e) = sent {
-            *error = Some(anyhow::Error::new(e).context(format!("command frame {target}")));
-        }
+    for o in &wc.overrun {
+        dfac.inject(&o.task, Duration::from_secs_f64(o.ms * 1e-3), o.frame)
+            .map_err(|e| anyhow::anyhow!("--overrun {}: {e}", o.task))?;
+    }
+    // The LET correction on its own thread one priority below this one (the link release
+    // and the 10 Hz chain), so an overrunning correction is preempted by the next release.
+    let preemption = Preemption {
+        dispatcher_priority: wc.rt.fifo_priority,
+        cpu: wc.rt.cpu,
     };
-    let table = TaskTable::<Option<anyhow::Error>, 1>::builder()
-        .task(TaskSpec::new("dfac", 1), &mut task)
-        .build()
-        .context("building the task table")?;
-    // A frame that overruns drops the passed releases; the next release catches the DFAC's
-    // time base up with predicted steps (counted as gap frames).
-    let config = wc.config(OverrunPolicy::Skip)?;
-    let rt_report = rt::apply(&wc.rt);
-    let first = wc.epoch_ns + wc.offset_ns;
-    let mut exec = Executive::new(table, Monotonic::at_epoch(first), config);
-    wc.ready_before(first, "controller")?;
-    let mut release_latency: Vec<(u64, u64)> = Vec::with_capacity(n as usize);
-    while exec.next_frame() < n {
-        let o = exec.run_frame(&mut error);
-        release_latency.push((o.frame, o.latency_ns()));
-        if error.is_some() {
-            break;
+    let (body, let_rt) = dfac.run_preemptive(
+        preemption,
+        |dfac| -> anyhow::Result<(TimingReport, Vec<(u64, u64)>)> {
+            let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
+                if error.is_some() || k >= n {
+                    return;
+                }
+                let d = match side.drain() {
+                    Ok(d) => d,
+                    Err(e) => {
+                        *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
+                        return;
+                    }
+                };
+                // What arrived since the last release, in order; frames already taken are repeats.
+                let mut got: [Option<Received<SensorFrame>>; 2] = [None, None];
+                for (slot, r) in [d.previous, d.newest].into_iter().enumerate() {
+                    let Some(r) = r else { continue };
+                    let f = r.frame.frame;
+                    if last_taken.is_some_and(|l| f <= l) {
+                        link.sensors.repeated += 1;
+                        continue;
+                    }
+                    link.sensors.gap_frames += f - last_taken.map_or(0, |l| l + 1);
+                    last_taken = Some(f);
+                    got[slot] = Some(r);
+                }
+                let newest = got.iter().flatten().map(|r| r.frame.frame).max();
+                // Answer up to the newest frame number known (k, or later if this release is late);
+                // never a frame already answered.
+                let first = stepped.map_or(0, |s| s + 1);
+                let target = newest.map_or(k, |f| f.max(k));
+                if target < first {
+                    return; // frame k was answered at an earlier, late-running release
+                }
+                link.sensors.superseded += u64::from(d.superseded);
+                let frame_of = |j: u64| got.iter().flatten().find(|r| r.frame.frame == j).copied();
+                if let Some(r) = frame_of(k) {
+                    link.sensors.fresh += 1;
+                    age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
+                } else if newest.is_some_and(|f| f > k) {
+                    link.sensors.ahead += 1;
+                } else if newest.is_some() {
+                    link.sensors.stale += 1;
+                } else {
+                    link.sensors.missing += 1;
+                }
+                let measured_any = (first..=target).any(|j| frame_of(j).is_some());
+                without_fresh = if measured_any { 0 } else { without_fresh + 1 };
+                let peer = watch.state();
+                let peer_lost = !matches!(peer, PeerState::Alive | PeerState::Unknown);
+                if link.safe_from_frame.is_none() && (without_fresh >= SAFE_AFTER || peer_lost) {
+                    link.safe_from_frame = Some(target);
+                }
+                let empty = |frame: u64, stu_unit: u32| SensorFrame {
+                    frame,
+                    time: frame as f64 * FRAME_PERIOD_S,
+                    stu_unit,
+                    ..SensorFrame::default()
+                };
+                let mut push = |kind: Kind, s: SensorFrame, c: CommandFrame| {
+                    if let Some(r) = recorder.as_mut() {
+                        r.push(Record {
+                            kind,
+                            sensors: s,
+                            command: c,
+                        });
+                    }
+                };
+                let (command, origin) = if link.safe_from_frame.is_some() {
+                    let c = dfac_tasks::dfac::safe_command(
+                        &dbus.command,
+                        target,
+                        target as f64 * FRAME_PERIOD_S,
+                    );
+                    link.safe += 1;
+                    push(Kind::Safe, empty(target, stu_unit), c);
+                    (c, 0)
+                } else {
+                    // Every frame number from the last answered to the target, so the DFAC's time
+                    // base never slips: on the frame received, or predicted on an empty one. Only
+                    // the target's command is sent (the others' instants have passed).
+                    let mut last = (CommandFrame::default(), 0);
+                    for j in first..=target {
+                        let (s, kind, origin) = match frame_of(j) {
+                            Some(r) => {
+                                stu_unit = r.frame.stu_unit;
+                                (r.frame, Kind::Measured, r.stamp.origin_ns)
+                            }
+                            None => (empty(j, stu_unit), Kind::Predicted, 0),
+                        };
+                        let c = crate::flight::step(&mut *dfac, &mut dbus, &s);
+                        match kind {
+                            Kind::Measured => link.measured += 1,
+                            _ => link.predicted += 1,
+                        }
+                        push(kind, s, c);
+                        last = (c, origin);
+                    }
+                    last
+                };
+                stepped = Some(target);
+                commands.push(command);
+                let sent = side.send_from(&command, origin);
+                if peer_lost {
+                    *error = Some(anyhow::Error::new(side.gone(peer)).context(format!(
+                        "safe mode from frame {} (ITA held at {:.3} mN, MTAs zero)",
+                        link.safe_from_frame.unwrap_or(target),
+                        command.ita_thrust * 1e3
+                    )));
+                } else if let Err(e) = sent {
+                    *error = Some(anyhow::Error::new(e).context(format!("command frame {target}")));
+                }
+            };
+            let table = TaskTable::<Option<anyhow::Error>, 1>::builder()
+                .task(TaskSpec::new("dfac", 1), &mut task)
+                .build()
+                .context("building the task table")?;
+            // A frame that overruns drops the passed releases; the next release catches the DFAC's
+            // time base up with predicted steps (counted as gap frames).
+            let config = wc.config(OverrunPolicy::Skip)?;
+            let rt_report = rt::apply(&wc.rt);
+            let first = wc.epoch_ns + wc.offset_ns;
+            let mut exec = Executive::new(table, Monotonic::at_epoch(first), config);
+            wc.ready_before(first, "controller")?;
+            let mut release_latency: Vec<(u64, u64)> = Vec::with_capacity(n as usize);
+            while exec.next_frame() < n {
+                let o = exec.run_frame(&mut error);
+                release_latency.push((o.frame, o.latency_ns()));
+                if error.is_some() {
+                    break;
+                }
+            }
+            let mut timing = exec.report(50);
+            timing.rt = Some(rt_report);
+            drop(exec);
+            Ok((timing, release_latency))
+        },
+    );
+    for r in &let_rt {
+        for line in r.refusals() {
+            eprintln!("controller (LET thread): {line}");
         }
     }
-    let mut timing = exec.report(50);
-    timing.rt = Some(rt_report);
-    drop(exec);
+    let (timing, release_latency) = body?;
     let dfac_timing = dfac.report(50);
     drop(dfac);
     drop(wired);

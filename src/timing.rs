@@ -23,8 +23,9 @@
 //! [`TimingReport`] with the real-time set-up, the arguments, the machine), `timing.md` (the
 //! tables of [`timing_section`]), `release_latency.svg` and `release_latency.csv` (a 1 us bin
 //! histogram of the release latency; bins are truncated to whole microseconds as cyclictest
-//! does), `release_latency_frames.csv` (every frame's release latency in ns, in run order, for
-//! exact pooled quantiles), `telemetry.csv` (the records
+//! does), `release_latency_frames.csv` (every scheduled release's latency in ns, in release
+//! order, for exact pooled quantiles; a release skipped by the overrun policy is counted at its
+//! lateness, see [`ExactLatency`]), `telemetry.csv` (the records
 //! of the `telemetry` task) and `events.log` (the executive's overrun and budget events).
 
 use std::fmt::Write as _;
@@ -122,7 +123,7 @@ pub struct TimingArgs {
 }
 
 /// An overrun to inject (`--overrun`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct Overrun {
     /// Task name.
     pub task: String,
@@ -197,11 +198,21 @@ pub struct Machine {
     pub preempt: String,
 }
 
-/// Exact quantiles of the per-frame release latency (every frame kept, ns).
+/// Exact quantiles of the release latency over every scheduled release of the run (ns).
+///
+/// A frame that runs contributes its release latency (actual start - scheduled release). A
+/// release that the `Skip` overrun policy dropped (the executive was still busy with an earlier
+/// frame when it fell due) is not left out: it contributes its real lateness, the time the
+/// executive could first have started it (the end of the overrunning frame, its release +
+/// response) minus its own scheduled release. So every one of the `--frames` scheduled releases
+/// is one sample (`scripts/jitter-vs-cyclictest.sh` counts the releases cyclictest skips after
+/// a late wake-up the same way).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct ExactLatency {
-    /// Frames.
+    /// Samples: scheduled releases, run or skipped (`--frames`).
     pub count: usize,
+    /// Of `count`, the releases skipped by the overrun policy, counted at their lateness.
+    pub skipped_counted: u64,
     /// Minimum.
     pub min_ns: u64,
     /// Median (nearest rank).
@@ -462,7 +473,10 @@ fn calibrate() -> f64 {
 struct Timed {
     trace: Option<dfac_executive::trace::Trace>,
     report: TimingReport,
+    /// One release latency per scheduled release, in release order (see [`ExactLatency`]).
     latencies: Vec<u64>,
+    /// Of `latencies`, the releases skipped by the overrun policy.
+    skipped_counted: u64,
     wall_s: f64,
     events: u64,
     records: u64,
@@ -528,7 +542,11 @@ fn drive<B: Send>(
     let (tx, rx) = telemetry::channel(1024);
     let stop = Arc::new(AtomicBool::new(false));
     let logger = spawn_logger(rx, logs, stop.clone())?;
+    // One sample per scheduled release (frames 0..frames, run or skipped): sized here, so the
+    // loop below never allocates.
     let mut latencies: Vec<u64> = Vec::with_capacity(usize::try_from(frames)? + 1);
+    let mut skipped_counted = 0u64;
+    let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX).max(1);
     let (_dma_hold, dma) = hold_cpu_dma_latency(dma_latency_us);
     if let RtOutcome::Refused { reason, .. } = &dma {
         eprintln!("dfac timing: /dev/cpu_dma_latency {dma_latency_us} us refused: {reason}; CPUs may enter deep idle states");
@@ -550,6 +568,19 @@ fn drive<B: Send>(
             let o = exec.run_frame(bus);
             if latencies.len() < latencies.capacity() {
                 latencies.push(o.latency_ns()); // within capacity: no allocation
+            }
+            // The releases the Skip policy dropped after this frame (those that fell due while
+            // it ran), within the run: each is late by the time from its scheduled release to
+            // the end of this frame, the earliest the executive could have started it. (Zero
+            // if it fell due between the end of the last task and the executive's own overrun
+            // check.)
+            let end = o.release_ns + o.response_ns;
+            let last = (o.frame + o.skipped_after).min(frames - 1);
+            for j in o.frame + 1..=last {
+                if latencies.len() < latencies.capacity() {
+                    latencies.push(end.saturating_sub(j * period_ns)); // no allocation
+                    skipped_counted += 1;
+                }
             }
         }
     };
@@ -590,6 +621,7 @@ fn drive<B: Send>(
         Timed {
             report,
             latencies,
+            skipped_counted,
             wall_s,
             events,
             records,
@@ -779,7 +811,10 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
             out: out.display().to_string(),
         },
         machine: machine(),
-        release_latency_exact: exact(&timed.latencies),
+        release_latency_exact: ExactLatency {
+            skipped_counted: timed.skipped_counted,
+            ..exact(&timed.latencies)
+        },
         replay,
         calibration,
         telemetry: tm,
@@ -888,6 +923,7 @@ fn exact(lat: &[u64]) -> ExactLatency {
     let q = |p: f64| s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
     ExactLatency {
         count: s.len(),
+        skipped_counted: 0,
         min_ns: s[0],
         p50_ns: q(0.5),
         p99_ns: q(0.99),
@@ -1105,8 +1141,8 @@ pub fn timing_section(r: &TimingReport) -> String {
         s.push('\n');
     }
     s.push_str("### Per task: execution time (wall clock, includes the executive's dispatch and measurement)\n\n");
-    s.push_str("| task | prio | period (frames) | releases | min us | p50 us | p99 us | p99.99 us | max us | CPU p50 us | CPU max us | budget us | over budget |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| task | prio | period (frames) | offset | releases | min us | p50 us | p99 us | p99.99 us | max us | CPU p50 us | CPU max us | budget us | over budget |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for t in &r.tasks {
         let d = &t.exec_wall;
         let (cp50, cmax) = t
@@ -1114,10 +1150,11 @@ pub fn timing_section(r: &TimingReport) -> String {
             .map_or(("-".into(), "-".into()), |c| (us(c.p50_ns), us(c.max_ns)));
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             t.name,
             t.priority,
             t.period_frames,
+            t.offset_frames,
             t.releases,
             us(d.min_ns),
             us(d.p50_ns),
@@ -1239,15 +1276,24 @@ fn markdown(f: &TimingFile) -> String {
     let e = &f.release_latency_exact;
     let _ = writeln!(
         s,
-        "Release latency, exact over {} frames (us): min {}, p50 {}, p99 {}, p99.9 {}, max {}, \
-         mean {:.2}. Histogram: `release_latency.svg` / `.csv`.\n",
+        "Release latency, exact over {} scheduled releases (us): min {}, p50 {}, p99 {}, p99.9 \
+         {}, max {}, mean {:.2}. Histogram: `release_latency.svg` / `.csv`. The schedule \
+         of the first 20 frames: `schedule.svg` (one lane per rate group; `--trace FILE` writes \
+         the first 200 for ui.perfetto.dev).\n\n\
+         Every scheduled release is one sample: {} frames ran (actual start - scheduled \
+         release) and {} releases were skipped by the overrun policy, each counted at its \
+         lateness, the end of the overrunning frame (its release + response) minus the skipped \
+         release's scheduled time. The executive's release-latency row below counts the frames \
+         that ran only.\n",
         e.count,
         us(e.min_ns),
         us(e.p50_ns),
         us(e.p99_ns),
         us(e.p999_ns),
         us(e.max_ns),
-        e.mean_ns / 1e3
+        e.mean_ns / 1e3,
+        (e.count as u64).saturating_sub(e.skipped_counted),
+        e.skipped_counted
     );
     let _ = writeln!(
         s,

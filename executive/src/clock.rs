@@ -12,6 +12,16 @@
 //!
 //! Execution times are always measured on the host ([`mono_ns`], [`thread_cpu_ns`]), whatever
 //! clock releases the frames: in lockstep they are the real cost of the real code.
+//!
+//! # Targets
+//!
+//! The above is Linux (`target_os = "linux"`). On any other target the same API runs on a
+//! portable fallback: [`mono_ns`] is `std::time::Instant` elapsed since the first reading in
+//! this process (so it is monotonic, but its zero is per process and an epoch is not shared
+//! between processes), [`Monotonic::wait_until`] sleeps with `std::thread::sleep` until the
+//! absolute target (re-computed after every wake-up, so it still never drifts, but it is only
+//! as precise as the OS's relative sleep), and [`thread_cpu_ns`] is not available and returns
+//! 0 (measure wall time only there: [`crate::CpuTime::Off`]).
 
 /// Which kind of clock released the frames (for reports).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -34,8 +44,9 @@ pub trait Clock {
     fn now(&mut self) -> u64;
     /// The kind, for reports.
     fn kind(&self) -> ClockKind;
-    /// Time zero on `CLOCK_MONOTONIC` (see [`mono_ns`]) if this clock runs on it, so that
-    /// other threads can relate their own readings to the releases.
+    /// Time zero on `CLOCK_MONOTONIC` (see [`mono_ns`]; the process's fallback time base on
+    /// targets other than Linux) if this clock runs on it, so that other threads can relate
+    /// their own readings to the releases.
     fn origin_mono(&self) -> Option<u64> {
         None
     }
@@ -86,7 +97,8 @@ impl Monotonic {
     /// A monotonic clock whose time zero is `epoch_ns` on `CLOCK_MONOTONIC` (see [`mono_ns`]),
     /// shared by every process of the host: executives in two processes given the same epoch
     /// release their frames against one time line (a processor-in-the-loop pair). Before the
-    /// epoch, `now` is 0 and the first release waits for it.
+    /// epoch, `now` is 0 and the first release waits for it. On targets other than Linux the
+    /// time base is per process, so an epoch is only shared by the executives of one process.
     pub fn at_epoch(epoch_ns: u64) -> Self {
         Self {
             t0: epoch_ns,
@@ -104,6 +116,7 @@ impl Clock for Monotonic {
     fn start(&mut self) {
         self.t0 = self.epoch.unwrap_or_else(mono_ns);
     }
+    #[cfg(target_os = "linux")]
     fn wait_until(&mut self, release_ns: u64) -> u64 {
         let target = self.t0 + release_ns;
         let ts = libc::timespec {
@@ -128,6 +141,19 @@ impl Clock for Monotonic {
         }
         self.now()
     }
+    /// Portable fallback: relative sleeps towards the absolute target until it has passed.
+    #[cfg(not(target_os = "linux"))]
+    fn wait_until(&mut self, release_ns: u64) -> u64 {
+        let target = self.t0 + release_ns;
+        loop {
+            let now = mono_ns();
+            if now >= target {
+                break;
+            }
+            std::thread::sleep(core::time::Duration::from_nanos(target - now));
+        }
+        self.now()
+    }
     fn now(&mut self) -> u64 {
         mono_ns().saturating_sub(self.t0)
     }
@@ -139,6 +165,7 @@ impl Clock for Monotonic {
     }
 }
 
+#[cfg(target_os = "linux")]
 fn read(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
@@ -151,13 +178,39 @@ fn read(clock: libc::clockid_t) -> u64 {
 }
 
 /// `CLOCK_MONOTONIC` now, in nanoseconds (a vDSO read, tens of ns).
+///
+/// On targets other than Linux: `std::time::Instant` elapsed since the first call in this
+/// process (see the module doc).
+#[cfg(target_os = "linux")]
 pub fn mono_ns() -> u64 {
     read(libc::CLOCK_MONOTONIC)
 }
 
+/// `CLOCK_MONOTONIC` now, in nanoseconds (a vDSO read, tens of ns).
+///
+/// On targets other than Linux: `std::time::Instant` elapsed since the first call in this
+/// process (see the module doc).
+#[cfg(not(target_os = "linux"))]
+pub fn mono_ns() -> u64 {
+    static BASE: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    let base = *BASE.get_or_init(std::time::Instant::now);
+    u64::try_from(base.elapsed().as_nanos()).unwrap_or(u64::MAX)
+}
+
 /// This thread's CPU time, `CLOCK_THREAD_CPUTIME_ID`, in nanoseconds (a system call).
+///
+/// On targets other than Linux it is not available and always 0.
+#[cfg(target_os = "linux")]
 pub fn thread_cpu_ns() -> u64 {
     read(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// This thread's CPU time, `CLOCK_THREAD_CPUTIME_ID`, in nanoseconds (a system call).
+///
+/// On targets other than Linux it is not available and always 0.
+#[cfg(not(target_os = "linux"))]
+pub fn thread_cpu_ns() -> u64 {
+    0
 }
 
 #[cfg(test)]
@@ -200,6 +253,7 @@ mod tests {
         assert_eq!(c.wait_until(300), 300);
     }
 
+    #[cfg(target_os = "linux")]
     #[test]
     fn thread_cpu_time_advances_with_work() {
         let a = thread_cpu_ns();
@@ -208,5 +262,11 @@ mod tests {
             x = x.wrapping_add(1);
         }
         assert!(x > 0);
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    #[test]
+    fn thread_cpu_time_is_unavailable_off_linux() {
+        assert_eq!(thread_cpu_ns(), 0);
     }
 }

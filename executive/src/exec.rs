@@ -365,11 +365,44 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
             .sum()
     }
 
-    /// Sets time zero (frame 0 is released at once); implied by the first frame.
+    /// Starts every task ([`Task::start`]; a failure is counted under its policy: safe mode
+    /// from frame 0 for [`OnError::SafeMode`]) and sets time zero (frame 0 is released at
+    /// once). Implied by the first frame.
     pub fn start(&mut self) {
+        let direct = self.table.entries.len();
+        for i in 0..self.table.len() {
+            let (spec, result) = if i < direct {
+                let e = &mut self.table.entries[i];
+                (e.spec, e.task.start())
+            } else {
+                let e = &mut self.table.lets[i - direct];
+                (e.spec, e.task.as_deref_mut().map_or(Ok(()), |t| t.start()))
+            };
+            if let Err(e) = result {
+                let ev = &mut self.evidence;
+                ev.tasks[i].errors += 1;
+                ev.tasks[i].last_error = Some(e.0);
+                ev.counters.task_errors += 1;
+                if spec.error_policy() == OnError::SafeMode {
+                    ev.counters.safe_mode_from.get_or_insert(0);
+                }
+            }
+        }
         self.clock.start();
         self.origin = self.clock.origin_mono().unwrap_or_else(mono_ns);
         self.started = true;
+    }
+
+    /// Stops every task ([`Task::stop`]), in priority order; call it after the last frame.
+    pub fn stop(&mut self) {
+        for e in self.table.entries.iter_mut() {
+            e.task.stop();
+        }
+        for e in self.table.lets.iter_mut() {
+            if let Some(t) = e.task.as_deref_mut() {
+                t.stop();
+            }
+        }
     }
 
     /// Runs releases until `releases` more frame indices have passed (run or skipped).
@@ -859,11 +892,17 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                     .map(|(h, m)| (Arc::clone(m), h.thread().clone()))
                     .collect(),
             );
+            // Stops the workers when the body returns or unwinds (a panic in it must not
+            // leave the scope waiting for threads that wait for jobs).
+            let stop = StopOnDrop(
+                mailboxes
+                    .iter()
+                    .zip(&handles)
+                    .map(|(m, h)| (Arc::clone(m), h.thread().clone()))
+                    .collect(),
+            );
             let out = body(self);
-            for (m, h) in mailboxes.iter().zip(&handles) {
-                m.stop.store(true, Ordering::Release);
-                h.thread().unpark();
-            }
+            drop(stop);
             let returned: Vec<&'a mut (dyn Task<B> + Send)> = handles
                 .into_iter()
                 .map(|h| h.join().expect("a LET thread panicked"))
@@ -888,7 +927,7 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
     pub fn take_trace(&mut self) -> Option<Trace> {
         let t = self.trace.take()?;
         let mut groups = vec![GroupInfo {
-            name: "10 Hz chain",
+            name: "frame (direct tasks)",
             period_frames: 1,
             priority: self.priorities.first().copied().unwrap_or(0),
             thread: "dispatcher",
@@ -933,6 +972,18 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
     /// The clock.
     pub fn clock(&self) -> &C {
         &self.clock
+    }
+}
+
+/// Sets every worker's stop flag and wakes it, on drop.
+struct StopOnDrop<'a, B: ?Sized>(Vec<(Arc<Mailbox<'a, B>>, std::thread::Thread)>);
+
+impl<B: ?Sized> Drop for StopOnDrop<'_, B> {
+    fn drop(&mut self) {
+        for (m, t) in &self.0 {
+            m.stop.store(true, Ordering::Release);
+            t.unpark();
+        }
     }
 }
 

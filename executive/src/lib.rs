@@ -12,6 +12,11 @@
 //! [`Executive::report`] gives a serializable [`TimingReport`] with the schedulability
 //! analysis ([`analysis::rta`]) and a pWCET estimate ([`analysis::pwcet`]).
 //!
+//! The platform is Linux (`clock_nanosleep`, `CLOCK_THREAD_CPUTIME_ID`, SCHED_FIFO,
+//! `sched_setaffinity`, `mlockall`). Elsewhere the crate builds on portable fallbacks: `std`
+//! sleeps and `Instant` for the clock, no thread CPU time (0), and every [`rt`] step refused
+//! as not supported (see [`clock`] and [`rt`]).
+//!
 //! ```
 //! use dfac_executive::{Config, Executive, Lockstep, TaskSpec, TaskTable};
 //!

@@ -4,6 +4,10 @@
 //! RLIMIT_MEMLOCK too small, a CPU outside the cgroup's set), [`apply`] prints one line saying
 //! what was refused and why (the errno text) and goes on: a run without real-time privileges
 //! is still a run, and its report says so through the returned [`RtReport`].
+//!
+//! This is Linux (`target_os = "linux"`). On any other target every step that is asked for
+//! is reported as [`RtOutcome::Refused`] with errno 0 and the reason [`UNSUPPORTED`], and
+//! nothing is done; [`reset_policy`] does nothing.
 
 /// What to ask the OS for. `Default` asks for nothing.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -26,14 +30,18 @@ pub enum RtOutcome {
     Applied,
     /// The OS refused.
     Refused {
-        /// errno value.
+        /// errno value (0: not an OS error; the step is not supported on this target).
         errno: i32,
         /// errno text (`strerror`).
         reason: String,
     },
 }
 
+/// The reason of every refusal on a target other than Linux.
+pub const UNSUPPORTED: &str = "not supported on this target";
+
 impl RtOutcome {
+    #[cfg(target_os = "linux")]
     fn from_rc(rc: i32) -> Self {
         if rc == 0 {
             Self::Applied
@@ -89,6 +97,7 @@ impl RtReport {
     }
 }
 
+#[cfg(target_os = "linux")]
 fn errno() -> i32 {
     std::io::Error::last_os_error().raw_os_error().unwrap_or(0)
 }
@@ -103,6 +112,7 @@ pub fn apply(config: &RtConfig) -> RtReport {
 }
 
 /// [`apply`] without printing.
+#[cfg(target_os = "linux")]
 pub fn apply_quiet(config: &RtConfig) -> RtReport {
     let affinity = match config.cpu {
         None => RtOutcome::NotRequested,
@@ -148,12 +158,40 @@ pub fn apply_quiet(config: &RtConfig) -> RtReport {
     }
 }
 
+/// [`apply`] without printing. On this target (not Linux) nothing can be applied: every step
+/// asked for is refused with [`UNSUPPORTED`].
+#[cfg(not(target_os = "linux"))]
+pub fn apply_quiet(config: &RtConfig) -> RtReport {
+    let step = |asked: bool| {
+        if asked {
+            RtOutcome::Refused {
+                errno: 0,
+                reason: UNSUPPORTED.to_string(),
+            }
+        } else {
+            RtOutcome::NotRequested
+        }
+    };
+    RtReport {
+        requested: *config,
+        fifo: step(config.fifo_priority.is_some()),
+        mlockall: step(config.lock_memory),
+        affinity: step(config.cpu.is_some()),
+    }
+}
+
 /// Returns the calling thread to SCHED_OTHER (used by tests that raised it).
+#[cfg(target_os = "linux")]
 pub fn reset_policy() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: as in `apply_quiet`: the calling thread and a valid sched_param.
     unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
 }
+
+/// Returns the calling thread to SCHED_OTHER (used by tests that raised it); nothing to do on
+/// this target (not Linux), where the policy is never changed.
+#[cfg(not(target_os = "linux"))]
+pub fn reset_policy() {}
 
 #[cfg(test)]
 mod tests {
@@ -168,6 +206,7 @@ mod tests {
         assert!(r.refusals().is_empty());
     }
 
+    #[cfg(target_os = "linux")]
     #[test]
     fn a_refusal_is_one_line_with_the_errno_text() {
         // Priority 1000 is outside 1..=99: always refused, with EINVAL.
@@ -180,5 +219,19 @@ mod tests {
         assert_eq!(lines.len(), 2, "{lines:?}");
         assert!(lines[0].starts_with("SCHED_FIFO priority 1000 refused: Invalid argument"));
         assert!(lines[1].starts_with("CPU affinity to CPU 100000 refused: Invalid argument"));
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    #[test]
+    fn every_step_asked_for_is_refused_off_linux() {
+        let r = apply_quiet(&RtConfig {
+            fifo_priority: Some(80),
+            lock_memory: true,
+            cpu: Some(0),
+        });
+        let lines = r.refusals();
+        assert_eq!(lines.len(), 3, "{lines:?}");
+        assert!(lines.iter().all(|l| l.contains(UNSUPPORTED)), "{lines:?}");
+        reset_policy();
     }
 }

@@ -67,6 +67,16 @@ impl TaskResult for Result<(), TaskError> {
 pub trait Task<B: ?Sized = ()> {
     /// Runs one release of the task. Must not block; should not allocate.
     fn run(&mut self, frame: u64, bus: &mut B) -> Result<(), TaskError>;
+
+    /// Once, before the first frame ([`crate::Executive::start`]): acquire and check what the
+    /// task needs (off the real-time path). An error is counted and handled by the task's
+    /// [`OnError`] policy, as a release's would be.
+    fn start(&mut self) -> Result<(), TaskError> {
+        Ok(())
+    }
+
+    /// Once, after the last frame ([`crate::Executive::stop`]): release what `start` took.
+    fn stop(&mut self) {}
 }
 
 impl<B: ?Sized, R: TaskResult, F: FnMut(u64, &mut B) -> R> Task<B> for F {

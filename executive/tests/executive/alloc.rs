@@ -109,3 +109,48 @@ fn wall_clock_frames_with_overruns_do_not_allocate() {
     assert_eq!(n, 0, "allocations in 50 wall-clock frames");
     assert!(exec.counters().overruns >= 1, "the overrun path ran");
 }
+
+/// The preemptive mode: after start-up neither the dispatcher nor the LET task's own thread
+/// allocates (job hand-over through the pre-allocated queues, park and unpark). The LET task
+/// switches counting on in its own thread from frame 20 on, so the worker's loop is counted
+/// in the same window as the dispatcher's frames.
+#[test]
+fn preemptive_frames_do_not_allocate_in_either_thread() {
+    use dfac_executive::{LetIo, Preemption};
+    let mut fast = |_: u64, b: &mut u64| *b += 1;
+    let mut slow = |k: u64, v: &mut u64| {
+        if k >= 20 {
+            COUNTING.with(|c| c.set(true));
+        }
+        *v = v.wrapping_mul(3);
+    };
+    let mut view = 0u64;
+    let io = LetIo::<u64> {
+        sample: |_, v, b| *v = *b,
+        publish: |_, b, v| *b = *v,
+    };
+    let table = TaskTable::<u64, 2>::builder()
+        .task(TaskSpec::new("fast", 1), &mut fast)
+        .let_task(TaskSpec::new("slow", 5).offset(2), &mut slow, &mut view, io)
+        .build()
+        .unwrap();
+    let config = Config {
+        period: FramePeriod::new(Duration::from_millis(1)).unwrap(),
+        samples_per_task: 100,
+        ..Config::default()
+    };
+    let mut exec = Executive::new(table, Monotonic::new(), config);
+    let mut bus = 1u64;
+    let ((), _) = exec.run_preemptive(Preemption::default(), |e| {
+        for _ in 0..20 {
+            e.run_frame(&mut bus);
+        }
+        let n = allocations_during(|| {
+            for _ in 0..300 {
+                e.run_frame(&mut bus);
+            }
+        });
+        assert_eq!(n, 0, "allocations in 300 preemptive frames");
+    });
+    assert!(exec.evidence().groups[0].releases >= 60);
+}
