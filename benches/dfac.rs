@@ -18,10 +18,13 @@ use dfac_tasks::gains::Ml1Gains;
 use dfac_tasks::ml1::Ml1Axis;
 use dfac_tasks::{Bus, DfacTask, DfacTasks};
 
-// The first 10 minutes of a default-scenario run (acquisition: fast ML2, no shadow yet).
+// Each pass replays a default-scenario run (mean activity) from frame 0 (the executive's
+// frame count and the DFAC's must agree) and times only the 6,000 frames after the first hour
+// (past the start-up transient, whose MTA saturations cost several times a steady frame).
+const WARM: u64 = 36_000;
 const REC: u64 = 6_000;
 
-/// A fresh task set, and the first `REC` sensor frames of a closed-loop run.
+/// A fresh task set, and the first `WARM + REC` sensor frames of a closed-loop run.
 fn recorded() -> (DfacTasks, Vec<SensorFrame>) {
     let scn = Scenario::load(
         None,
@@ -34,13 +37,13 @@ fn recorded() -> (DfacTasks, Vec<SensorFrame>) {
     let mut plant = Plant::new(&scn.plant, scn.run.seed).unwrap();
     let mut tasks = DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
     let (mut s, _) = plant.initial();
-    let mut frames = Vec::with_capacity(REC as usize);
+    let mut frames = Vec::with_capacity((WARM + REC) as usize);
     {
         let mut view = Bus::default();
         let mut wired = flight::wire(&mut tasks);
         let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
         let mut bus = Bus::default();
-        for _ in 0..REC {
+        for _ in 0..WARM + REC {
             frames.push(s);
             let c = flight::step(&mut exec, &mut bus, &s);
             s = plant.step(&c).0;
@@ -52,12 +55,16 @@ fn recorded() -> (DfacTasks, Vec<SensorFrame>) {
 
 /// The task set called by hand in the table's order, with the LET correction's sample,
 /// release and publish done as the executive does them: the tasks' own time, no executive.
-fn by_hand(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
+fn by_hand(t: &mut DfacTasks, frames: &[SensorFrame], timed_from: usize) -> (f64, Duration) {
     let (period, offset) = dfac_tasks::dfac::correction_release(&dfac_tasks::dfac::nominal_of(t));
     let (mut bus, mut view) = (Bus::default(), Bus::default());
     let mut pending = false;
     let mut sum = 0.0;
+    let mut t0 = Instant::now();
     for (k, s) in frames.iter().enumerate() {
+        if k == timed_from {
+            t0 = Instant::now();
+        }
         let k = k as u64;
         let (chain, (_, corr)) = t.table();
         if k % u64::from(period) == u64::from(offset) {
@@ -76,92 +83,96 @@ fn by_hand(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
         }
         sum += black_box(bus.command.ita_thrust);
     }
-    sum
+    (sum, t0.elapsed())
 }
 
 /// Task `which` of the table (0..13 the 10 Hz chain, 13 the LET correction) timed alone over
-/// `releases` of its releases, the whole set run by hand around it from a fresh copy (the
-/// recording replayed as often as needed, restamped so the time base stays continuous). The
-/// two clock reads around the task (~2 x 20 ns here) are inside the figure.
+/// `releases` of its releases after the warm-up, the whole set run by hand around it,
+/// replaying the recording from a fresh copy of the task set each pass. The two
+/// clock reads around the task (~2 x 20 ns here) are inside the figure.
 fn one_task(start: &DfacTasks, frames: &[SensorFrame], which: usize, releases: u64) -> Duration {
-    let mut t = start.clone();
-    let (period, offset) = dfac_tasks::dfac::correction_release(&dfac_tasks::dfac::nominal_of(&t));
-    let (mut bus, mut view) = (Bus::default(), Bus::default());
-    let mut pending = false;
     let mut total = Duration::ZERO;
     let mut done = 0;
-    let n = frames.len() as u64;
-    let mut k = 0u64;
     while done < releases {
-        let mut s = frames[(k % n) as usize];
-        let shift = (k - k % n) as f64 * dfac_ipc::FRAME_PERIOD_S;
-        s.frame = k;
-        s.time += shift;
-        s.gps_time += shift;
-        let (chain, (_, corr)) = t.table();
-        let released = k % u64::from(period) == u64::from(offset);
-        if released {
-            if pending {
-                Bus::publish(dfac_tasks::dfac::names::ML3_CORRECTION, &mut bus, &view);
+        let mut t = start.clone();
+        let (period, offset) =
+            dfac_tasks::dfac::correction_release(&dfac_tasks::dfac::nominal_of(&t));
+        let (mut bus, mut view) = (Bus::default(), Bus::default());
+        let mut pending = false;
+        for (k, s) in frames.iter().enumerate() {
+            if done >= releases {
+                break;
             }
-            Bus::sample(dfac_tasks::dfac::names::ML3_CORRECTION, &mut view, &bus);
-            pending = true;
-        }
-        bus.sensors = s;
-        for (i, (_, task)) in chain.into_iter().enumerate() {
-            if i == which {
-                let t0 = Instant::now();
-                let _ = black_box(task.run(k, black_box(&mut bus)));
-                total += t0.elapsed();
-                done += 1;
-            } else {
-                let _ = task.run(k, &mut bus);
+            let timed = k >= WARM as usize;
+            let k = k as u64;
+            let (chain, (_, corr)) = t.table();
+            let released = k % u64::from(period) == u64::from(offset);
+            if released {
+                if pending {
+                    Bus::publish(dfac_tasks::dfac::names::ML3_CORRECTION, &mut bus, &view);
+                }
+                Bus::sample(dfac_tasks::dfac::names::ML3_CORRECTION, &mut view, &bus);
+                pending = true;
+            }
+            bus.sensors = *s;
+            for (i, (_, task)) in chain.into_iter().enumerate() {
+                if i == which && timed {
+                    let t0 = Instant::now();
+                    let _ = black_box(task.run(k, black_box(&mut bus)));
+                    total += t0.elapsed();
+                    done += 1;
+                } else {
+                    let _ = task.run(k, &mut bus);
+                }
+            }
+            if released {
+                if which == 13 && timed {
+                    let t0 = Instant::now();
+                    let _ = black_box(corr.run(k, black_box(&mut view)));
+                    total += t0.elapsed();
+                    done += 1;
+                } else {
+                    let _ = corr.run(k, &mut view);
+                }
             }
         }
-        if released {
-            if which == 13 {
-                let t0 = Instant::now();
-                let _ = black_box(corr.run(k, black_box(&mut view)));
-                total += t0.elapsed();
-                done += 1;
-            } else {
-                let _ = corr.run(k, &mut view);
-            }
-        }
-        k += 1;
     }
     total
 }
 
 /// The task set on the lockstep executive (wall time per task measured, as in `dfac run`).
-fn on_executive(t: &mut DfacTasks, frames: &[SensorFrame]) -> f64 {
+fn on_executive(t: &mut DfacTasks, frames: &[SensorFrame], timed_from: usize) -> (f64, Duration) {
     let mut view = Bus::default();
     let mut wired = flight::wire(t);
     let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
     let mut bus = Bus::default();
     let mut sum = 0.0;
-    for s in frames {
+    let mut t0 = Instant::now();
+    for (k, s) in frames.iter().enumerate() {
+        if k == timed_from {
+            t0 = Instant::now();
+        }
         sum += black_box(flight::step(&mut exec, &mut bus, s)).ita_thrust;
     }
-    sum
+    (sum, t0.elapsed())
 }
 
-/// Time `iters` frames, replaying the recording (from frame 0: the executive's frame count
-/// and the sensor frames' must agree) from a fresh copy of the task set each pass.
+/// Time `iters` frames after the warm-up, a fresh copy of the task set replaying the recording
+/// each pass (the warm-up frames untimed).
 fn replay(
     start: &DfacTasks,
     frames: &[SensorFrame],
     iters: u64,
-    run: fn(&mut DfacTasks, &[SensorFrame]) -> f64,
+    run: fn(&mut DfacTasks, &[SensorFrame], usize) -> (f64, Duration),
 ) -> Duration {
     let mut total = Duration::ZERO;
     let mut left = iters;
     while left > 0 {
-        let n = left.min(frames.len() as u64) as usize;
+        let n = left.min(REC) as usize;
         let mut d = start.clone();
-        let t0 = Instant::now();
-        black_box(run(&mut d, &frames[..n]));
-        total += t0.elapsed();
+        let (sum, t) = run(&mut d, &frames[..WARM as usize + n], WARM as usize);
+        black_box(sum);
+        total += t;
         left -= n as u64;
     }
     total
@@ -171,8 +182,8 @@ fn dfac(c: &mut Criterion) {
     let (start, frames) = recorded();
     // Same work both ways: the commands by hand equal the executive's (checked once here).
     assert_eq!(
-        by_hand(&mut start.clone(), &frames).to_bits(),
-        on_executive(&mut start.clone(), &frames).to_bits()
+        by_hand(&mut start.clone(), &frames, 0).0.to_bits(),
+        on_executive(&mut start.clone(), &frames, 0).0.to_bits()
     );
     let mut g = c.benchmark_group("dfac");
     g.bench_function("task set per frame, by hand (no executive)", |b| {

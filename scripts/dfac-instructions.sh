@@ -7,10 +7,13 @@ cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { apt-get update -qq && apt-get install -y -qq valgrind; }
 cargo build --release -q --example dfac_frames
 count() {
-  valgrind --tool=callgrind --callgrind-out-file=/tmp/dfac-callgrind.$1 --toggle-collect='*replay*' \
-    target/release/examples/dfac_frames "$1" >/dev/null 2>/tmp/dfac-callgrind.log.$1
-  grep -E '^summary:|^totals:' /tmp/dfac-callgrind.$1 | head -1 | awk '{print $2}'
+  valgrind --tool=callgrind --callgrind-out-file=/tmp/dfac-callgrind.$1${2:-} --toggle-collect='*replay*' \
+    target/release/examples/dfac_frames "$1" ${2:-} >/dev/null 2>/tmp/dfac-callgrind.log.$1${2:-}
+  grep -E '^summary:|^totals:' /tmp/dfac-callgrind.$1${2:-} | head -1 | awk '{print $2}'
 }
-a=$(count 1000)
-b=$(count 2000)
-echo "instructions: 1000 frames $a, 2000 frames $b, per frame $(( (b - a) / 1000 ))"
+# The task set on its lockstep executive, then the same tasks called by hand.
+for mode in "" hand; do
+  a=$(count 1000 $mode)
+  b=$(count 2000 $mode)
+  echo "instructions (${mode:-executive}): 1000 frames $a, 2000 frames $b, per frame $(( (b - a) / 1000 ))"
+done

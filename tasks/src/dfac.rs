@@ -1048,28 +1048,33 @@ pub fn schedule(n: &Nominal) -> [TaskDecl; N_TASKS] {
         let_io: false,
     };
     let (period, offset) = correction_release(n);
+    // Budgets: about 5-10 times the p99 measured on the development host with thread CPU
+    // time on (BENCHMARKS.md, "The DFAC task set"), so that a violation flags an anomaly,
+    // not the shared VM's noise; the chain's sum (270 us) is 0.3 % of the 100 ms frame.
     [
-        chain(names::HYGIENE, 10),
-        chain(names::ML3_PROPAGATION, 20),
-        chain(names::ML1[0], 5),
-        chain(names::ML1[1], 5),
-        chain(names::ML1[2], 5),
-        chain(names::ML1[3], 5),
-        chain(names::ML1[4], 5),
-        chain(names::ML1[5], 5),
-        chain(names::ML2, 20),
-        chain(names::ATTITUDE_LAW, 5),
-        chain(names::DRAG_FREE_LAW, 5),
-        chain(names::ALLOCATION, 20),
+        chain(names::HYGIENE, 30),
+        chain(names::ML3_PROPAGATION, 50),
+        chain(names::ML1[0], 10),
+        chain(names::ML1[1], 10),
+        chain(names::ML1[2], 10),
+        chain(names::ML1[3], 10),
+        chain(names::ML1[4], 10),
+        chain(names::ML1[5], 10),
+        chain(names::ML2, 50),
+        chain(names::ATTITUDE_LAW, 10),
+        chain(names::DRAG_FREE_LAW, 10),
+        chain(names::ALLOCATION, 50),
         TaskDecl {
             on_fault: OnFault::SafeMode,
-            ..chain(names::OUTPUT, 5)
+            ..chain(names::OUTPUT, 10)
         },
         TaskDecl {
             name: names::ML3_CORRECTION,
             period,
             offset,
-            budget_ns: 200_000,
+            // ~1 us per release here (13 RK4 steps); a fix after a long GPS outage first
+            // propagates over the outage (10 steps per second of it).
+            budget_ns: 500_000,
             on_fault: OnFault::Skip,
             let_io: true,
         },
