@@ -144,3 +144,74 @@ pub fn with_dfac<R>(
     };
     Ok((r, tasks))
 }
+
+/// An overrun to inject (`--overrun`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Overrun {
+    /// Task name.
+    pub task: String,
+    /// Extra wall time, ms.
+    pub ms: f64,
+    /// Only in this frame's release.
+    pub frame: Option<u64>,
+}
+
+/// Parses `TASK:MS[@FRAME]`.
+pub fn parse_overrun(s: &str) -> Result<Overrun, String> {
+    let (task, rest) = s
+        .split_once(':')
+        .ok_or_else(|| format!("--overrun {s:?}: expected TASK:MS[@FRAME]"))?;
+    let (ms, frame) = match rest.split_once('@') {
+        Some((m, f)) => (
+            m,
+            Some(
+                f.parse::<u64>()
+                    .map_err(|e| format!("--overrun {s:?}: FRAME {f:?}: {e}"))?,
+            ),
+        ),
+        None => (rest, None),
+    };
+    let ms: f64 = ms
+        .parse()
+        .map_err(|e| format!("--overrun {s:?}: MS {ms:?}: {e}"))?;
+    if !(ms.is_finite() && ms > 0.0 && ms <= 60_000.0) {
+        return Err(format!("--overrun {s:?}: MS = {ms} must be in (0, 60000]"));
+    }
+    if task.is_empty() {
+        return Err(format!("--overrun {s:?}: TASK is empty"));
+    }
+    Ok(Overrun {
+        task: task.to_string(),
+        ms,
+        frame,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrun_arguments_parse_or_name_the_part() {
+        assert_eq!(
+            parse_overrun("ml3_correction:150@23").unwrap(),
+            Overrun {
+                task: "ml3_correction".into(),
+                ms: 150.0,
+                frame: Some(23)
+            }
+        );
+        assert_eq!(parse_overrun("ml2:0.5").unwrap().frame, None);
+        for (bad, part) in [
+            ("ml2", "expected TASK:MS[@FRAME]"),
+            ("ml2:x", "MS \"x\""),
+            ("ml2:-1", "must be in (0, 60000]"),
+            ("ml2:nan", "must be in (0, 60000]"),
+            ("ml2:1@y", "FRAME \"y\""),
+            (":1", "TASK is empty"),
+        ] {
+            let e = parse_overrun(bad).unwrap_err();
+            assert!(e.contains(part), "{bad}: {e}");
+        }
+    }
+}

@@ -5,6 +5,7 @@
 #![forbid(unsafe_code)]
 
 pub mod flight;
+pub mod link;
 pub mod monitor;
 pub mod pil;
 pub mod replay;

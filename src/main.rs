@@ -79,8 +79,8 @@ struct Faults {
     /// Wall clock: the controller's DFAC task TASK busy-waits MS more milliseconds, in every
     /// release or only in the release of frame FRAME (repeatable, at most four); e.g.
     /// `ml3_correction:150` (preempted by the 10 Hz chain: no 10 Hz deadline is missed).
-    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = dfac::timing::parse_overrun)]
-    overrun: Vec<dfac::timing::Overrun>,
+    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = dfac::flight::parse_overrun)]
+    overrun: Vec<dfac::flight::Overrun>,
 }
 
 /// Longest spin before blocking, us: beyond it the peer's death would go unnoticed for as long,
@@ -482,7 +482,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let scn = load(&scenario)?;
             let r = match wall.wall_clock()? {
                 Some(wc) => dfac::pil::controller(&scn, &run_id, &wc, record.as_deref()),
-                None => runner::pil_controller(&scn, &run_id, wait(spin_us), record.as_deref()),
+                None => {
+                    dfac::pil::lockstep_controller(&scn, &run_id, wait(spin_us), record.as_deref())
+                }
             }
             .map_err(|e| Failure(4, e))?;
             say!(
@@ -784,7 +786,7 @@ fn pil(
         .context("locating the dfac executable")
         .map_err(|e| Failure(3, e))?;
     let run_id =
-        run_id.unwrap_or_else(|| format!("{}-{}", std::process::id(), dfac::runner::utc_stamp()));
+        run_id.unwrap_or_else(|| format!("{}-{}", std::process::id(), dfac::results::utc_stamp()));
     eprintln!("dfac pil: run id {run_id} (watch it live: dfac monitor --run-id {run_id})");
     let mut common: Vec<String> = Vec::new();
     if let Some(f) = &scenario.scenario {

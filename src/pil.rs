@@ -56,16 +56,18 @@ use serde::{Deserialize, Serialize};
 
 use dfac_executive::evidence::NsHistogram;
 use dfac_executive::report::Distribution;
-use dfac_executive::rt::{self, RtConfig};
+use dfac_executive::rt;
 use dfac_executive::{
     Config, CpuTime, Executive, Monotonic, OverrunPolicy, Preemption, TaskSpec, TaskTable,
     TimingReport,
 };
-use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide, Received};
+use dfac_ipc::transport::{mono_ns, ControllerSide, Link, PeerState, PlantSide, Received, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S};
 use dfac_sim::Plant;
 use dfac_tasks::DfacTasks;
 
+use crate::link::{counters_row, COUNTERS_HEADER};
+pub use crate::link::{link_section, LinkCounters, PlantLink, WallClock};
 use crate::replay::{BackgroundRecorder, Kind, Record};
 use crate::runner::{DfacCounters, RunOptions, RunOutcome, GIVE_UP};
 use crate::scenario::Scenario;
@@ -80,28 +82,6 @@ pub const WATCH_EVERY: Duration = Duration::from_millis(10);
 
 /// Upper bound of the latency histograms (10 s: far above any frame).
 const HIST_MAX_NS: u64 = 10_000_000_000;
-
-/// The wall-clock set-up of one side.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct WallClock {
-    /// Frame 0's release on `CLOCK_MONOTONIC`, ns (the same for both sides).
-    pub epoch_ns: u64,
-    /// Wall period of a frame, ns (100 ms: real time; shorter runs faster than real time).
-    pub period_ns: u64,
-    /// Controller release offset after the plant's, ns.
-    pub offset_ns: u64,
-    /// SCHED_FIFO, memory locking and CPU pinning of this side's executive thread.
-    pub rt: RtConfig,
-    /// Fault injection at the plant: sensor frames `[first, last]` are not published (a lost
-    /// link), to exercise the controller's missing-frame and safe-mode policies.
-    pub drop_sensor_frames: Option<[u64; 2]>,
-    /// Fault injection at the plant: at release `[frame, ms]` the plant wakes `ms` late (as if
-    /// preempted), to exercise the late-frame policies of both sides.
-    pub late_plant: Option<[u64; 2]>,
-    /// Overrun injection in the controller's DFAC tasks (`--overrun TASK:MS[@FRAME]`).
-    #[serde(default)]
-    pub overrun: Vec<crate::timing::Overrun>,
-}
 
 impl WallClock {
     fn check(&self) -> anyhow::Result<()> {
@@ -137,53 +117,6 @@ impl WallClock {
         );
         Ok(())
     }
-}
-
-/// What one side saw of the frames due to it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct LinkCounters {
-    /// Releases whose due frame had arrived.
-    pub fresh: u64,
-    /// Releases where only older frames than due had arrived (late).
-    pub stale: u64,
-    /// Releases where a newer frame than due had arrived (this side released late).
-    pub ahead: u64,
-    /// Releases with nothing new.
-    pub missing: u64,
-    /// Frames received whose number was already taken.
-    pub repeated: u64,
-    /// Frame numbers never seen (overwritten in the link or released past).
-    pub gap_frames: u64,
-    /// Frames superseded by a newer one in the same release.
-    pub superseded: u64,
-}
-
-impl LinkCounters {
-    /// Every due frame was on time.
-    pub fn clean(&self) -> bool {
-        self.stale == 0
-            && self.ahead == 0
-            && self.missing == 0
-            && self.repeated == 0
-            && self.gap_frames == 0
-    }
-}
-
-/// The plant's view of a wall-clock run: commands due and the end-to-end latency.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PlantLink {
-    /// Wall-clock set-up.
-    pub wall_clock: WallClock,
-    /// Commands due at the plant's releases.
-    pub commands: LinkCounters,
-    /// Sensor sample (plant wake-up for frame k) to command k applied (the wake-up of the
-    /// plant release that applies it, normally the next): the loop's end-to-end latency,
-    /// every command applied (fresh or late) that answered a measured frame.
-    pub end_to_end: Distribution,
-    /// Sensor sample to command k published by the controller.
-    pub sample_to_command: Distribution,
-    /// Sensor sample to sensor frame published (the plant's own step).
-    pub sample_to_publish: Distribution,
 }
 
 /// How the plant found the command due at a release (one [`LinkCounters`] field each).
@@ -530,6 +463,99 @@ impl ControllerOutcome {
     }
 }
 
+/// The controller process of a lockstep PIL run `run_id`: the DFAC on the executive (lockstep
+/// clock, released by each sensor frame), answering `scn.frames()` frames.
+///
+/// With `record`, every sensor frame received and the command sent are written to that log
+/// (see `replay`); in lockstep the file is written between frames, off any deadline.
+pub fn lockstep_controller(
+    scn: &Scenario,
+    run_id: &str,
+    wait: Wait,
+    record: Option<&Path>,
+) -> anyhow::Result<ControllerOutcome> {
+    let mut recorder = match record {
+        Some(p) => Some(crate::replay::Recorder::create(p, &scn.to_toml())?),
+        None => None,
+    };
+    let cfg = scn.dfac_config().context("configuring the DFAC")?;
+    let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
+    let side = ControllerSide::controller(run_id, Link::Lockstep)
+        .context("opening the controller's iceoryx2 services")?;
+    side.connect(GIVE_UP)
+        .context("waiting for the plant process")?;
+    let mut view = dfac_tasks::Bus::default();
+    let mut wired = crate::flight::wire(&mut tasks);
+    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
+    let mut bus = dfac_tasks::Bus::default();
+    let mut hashes = Hashes::default();
+    let n = scn.frames();
+    let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
+    for i in 0..n {
+        let s = match side.receive(&wait, GIVE_UP) {
+            Ok(s) => s,
+            Err(e @ dfac_ipc::transport::TransportError::PeerGone { .. }) => {
+                lost = Some((i, e));
+                break;
+            }
+            Err(e) => {
+                return Err(anyhow::Error::new(e).context(format!("waiting for sensor frame {i}")))
+            }
+        };
+        anyhow::ensure!(
+            s.frame == i,
+            "sensor frame {} received where {i} was due (gap or repeat)",
+            s.frame
+        );
+        let c = crate::flight::step(&mut exec, &mut bus, &s);
+        hashes.command(&c);
+        side.send(&c)
+            .with_context(|| format!("sending command frame {i}"))?;
+        if let Some(r) = recorder.as_mut() {
+            r.record(&s, &c)?;
+        }
+    }
+    let timing = exec.report(50);
+    drop(exec);
+    drop(wired);
+    if let Some((i, e)) = lost {
+        // The plant is gone: safe mode (ITA at its last good thrust, MTAs zero), sent in case
+        // anything still listens, recorded, and the run ends with the reason.
+        let safe =
+            dfac_tasks::dfac::safe_command(&bus.command, i, i as f64 * dfac_ipc::FRAME_PERIOD_S);
+        let _ = side.send(&safe);
+        if let Some(mut r) = recorder {
+            r.write(&crate::replay::Record {
+                kind: crate::replay::Kind::Safe,
+                sensors: SensorFrame {
+                    frame: i,
+                    time: safe.time,
+                    ..SensorFrame::default()
+                },
+                command: safe,
+            })?;
+            r.finish()?;
+        }
+        return Err(anyhow::Error::new(e).context(format!(
+            "safe mode from frame {i} (ITA held at {:.3} mN, MTAs zero)",
+            safe.ita_thrust * 1e3
+        )));
+    }
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
+    let (command_hash, _) = hashes.finish();
+    Ok(ControllerOutcome {
+        frames: n,
+        command_hash,
+        timing,
+        counters: tasks.counters(),
+        dfac_tasks: None,
+        link: None,
+        release_latency: Vec::new(),
+    })
+}
+
 /// The controller process of a wall-clock PIL run: the DFAC on its own executive, released
 /// `offset` after the plant, answering frames `0..scn.frames()`.
 pub fn controller(
@@ -761,58 +787,6 @@ pub fn controller(
     })
 }
 
-fn counters_row(name: &str, c: &LinkCounters) -> String {
-    format!(
-        "| {name} | {} | {} | {} | {} | {} | {} | {} |\n",
-        c.fresh, c.stale, c.ahead, c.missing, c.repeated, c.gap_frames, c.superseded
-    )
-}
-
-const COUNTERS_HEADER: &str = "| frames due | fresh | stale | ahead | missing | repeated | gap frames | superseded |\n|---|---|---|---|---|---|---|---|\n";
-
-/// The report section of the plant's link in a wall-clock run.
-pub fn link_section(l: &PlantLink) -> String {
-    let w = &l.wall_clock;
-    let mut s = String::from("\n## Wall-clock PIL link\n\n");
-    s.push_str(&format!(
-        "Frame period {} ms on `CLOCK_MONOTONIC`, controller released {} ms after the plant; \
-         commands not on time are held (zero-order hold), policies in `src/pil.rs`.\n\n",
-        w.period_ns as f64 / 1e6,
-        w.offset_ns as f64 / 1e6
-    ));
-    if let Some([a, b]) = w.drop_sensor_frames {
-        s.push_str(&format!(
-            "Fault injected: sensor frames {a}..={b} were not published.\n\n"
-        ));
-    }
-    if let Some([f, ms]) = w.late_plant {
-        s.push_str(&format!(
-            "Fault injected: the plant woke {ms} ms late at frame {f}.\n\n"
-        ));
-    }
-    s.push_str(COUNTERS_HEADER);
-    s.push_str(&counters_row("commands at the plant", &l.commands));
-    s.push_str(&format!(
-        "\nAll commands on time: **{}**.\n\n",
-        if l.commands.clean() { "yes" } else { "no" }
-    ));
-    s.push_str("| us | count | min | p50 | p99 | p99.99 | max | mean |\n|---|---|---|---|---|---|---|---|\n");
-    s.push_str(&crate::timing::dist_row(
-        "sample to command applied (end to end)",
-        &l.end_to_end,
-    ));
-    s.push_str(&crate::timing::dist_row(
-        "sample to command published",
-        &l.sample_to_command,
-    ));
-    s.push_str(&crate::timing::dist_row(
-        "sample to sensor frame published",
-        &l.sample_to_publish,
-    ));
-    s.push_str("\nPer frame: `link.csv`.\n");
-    s
-}
-
 /// The report section of the controller process (its `controller.json`), appended to the
 /// plant's `report.md` by `dfac pil`.
 pub fn controller_section(c: &ControllerOutcome) -> String {
@@ -835,7 +809,7 @@ pub fn controller_section(c: &ControllerOutcome) -> String {
             l.records_dropped
         ));
         s.push_str("| us | count | min | p50 | p99 | p99.99 | max | mean |\n|---|---|---|---|---|---|---|---|\n");
-        s.push_str(&crate::timing::dist_row(
+        s.push_str(&dfac_executive::markdown::dist_row(
             "sensor sample to taken at release",
             &l.sensor_age,
         ));
@@ -845,13 +819,13 @@ pub fn controller_section(c: &ControllerOutcome) -> String {
         dfac_executive::ClockKind::Monotonic => "wall clock",
     };
     s.push_str(&format!("\n### Timing (controller executive, {title})\n\n"));
-    s.push_str(&crate::timing::timing_section(&c.timing));
+    s.push_str(&dfac_executive::markdown::timing_section(&c.timing));
     if let Some(t) = &c.dfac_tasks {
         s.push_str(
             "\n### The DFAC's task set in the controller (stepped in the link release, host \
              execution times)\n\n",
         );
-        s.push_str(&crate::timing::timing_section(t));
+        s.push_str(&dfac_executive::markdown::timing_section(t));
     }
     s
 }

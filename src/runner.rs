@@ -11,7 +11,7 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use dfac_executive::{Config, CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
-use dfac_ipc::transport::{ControllerSide, Link, PlantSide, Wait};
+use dfac_ipc::transport::{Link, PlantSide, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
@@ -55,7 +55,7 @@ pub struct RunOutcome {
     /// wall-clock PIL run.
     pub timing: TimingReport,
     /// The plant's view of the link in a wall-clock PIL run.
-    pub link: Option<crate::pil::PlantLink>,
+    pub link: Option<crate::link::PlantLink>,
 }
 
 /// The executive of a lockstep run: one control task at period 1 on the lockstep clock. Wall
@@ -318,130 +318,12 @@ fn plant_loop(
     })
 }
 
-/// The current UTC time as `yyyymmddThhmmss` (for results-folder names).
-pub fn utc_stamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let (days, sod) = ((secs / 86_400) as i64, secs % 86_400);
-    // Civil date from days since 1970 (Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
-        sod / 3600,
-        sod / 60 % 60,
-        sod % 60
-    )
-}
-
 /// A default results folder: `runs/<name>-seed<seed>-<UTC yyyymmddThhmmss>`.
 pub fn default_out_dir(scn: &Scenario) -> PathBuf {
     Path::new("runs").join(format!(
         "{}-seed{}-{}",
         scn.run.name,
         scn.run.seed,
-        utc_stamp()
+        crate::results::utc_stamp()
     ))
-}
-
-/// The controller process of a lockstep PIL run `run_id`: the DFAC on the executive (lockstep
-/// clock, released by each sensor frame), answering `scn.frames()` frames.
-///
-/// With `record`, every sensor frame received and the command sent are written to that log
-/// (see `replay`); in lockstep the file is written between frames, off any deadline.
-pub fn pil_controller(
-    scn: &Scenario,
-    run_id: &str,
-    wait: Wait,
-    record: Option<&Path>,
-) -> anyhow::Result<crate::pil::ControllerOutcome> {
-    let mut recorder = match record {
-        Some(p) => Some(crate::replay::Recorder::create(p, &scn.to_toml())?),
-        None => None,
-    };
-    let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
-    let side = ControllerSide::controller(run_id, Link::Lockstep)
-        .context("opening the controller's iceoryx2 services")?;
-    side.connect(GIVE_UP)
-        .context("waiting for the plant process")?;
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = crate::flight::wire(&mut tasks);
-    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
-    let mut bus = dfac_tasks::Bus::default();
-    let mut hashes = Hashes::default();
-    let n = scn.frames();
-    let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
-    for i in 0..n {
-        let s = match side.receive(&wait, GIVE_UP) {
-            Ok(s) => s,
-            Err(e @ dfac_ipc::transport::TransportError::PeerGone { .. }) => {
-                lost = Some((i, e));
-                break;
-            }
-            Err(e) => {
-                return Err(anyhow::Error::new(e).context(format!("waiting for sensor frame {i}")))
-            }
-        };
-        anyhow::ensure!(
-            s.frame == i,
-            "sensor frame {} received where {i} was due (gap or repeat)",
-            s.frame
-        );
-        let c = crate::flight::step(&mut exec, &mut bus, &s);
-        hashes.command(&c);
-        side.send(&c)
-            .with_context(|| format!("sending command frame {i}"))?;
-        if let Some(r) = recorder.as_mut() {
-            r.record(&s, &c)?;
-        }
-    }
-    let timing = exec.report(50);
-    drop(exec);
-    drop(wired);
-    if let Some((i, e)) = lost {
-        // The plant is gone: safe mode (ITA at its last good thrust, MTAs zero), sent in case
-        // anything still listens, recorded, and the run ends with the reason.
-        let safe =
-            dfac_tasks::dfac::safe_command(&bus.command, i, i as f64 * dfac_ipc::FRAME_PERIOD_S);
-        let _ = side.send(&safe);
-        if let Some(mut r) = recorder {
-            r.write(&crate::replay::Record {
-                kind: crate::replay::Kind::Safe,
-                sensors: SensorFrame {
-                    frame: i,
-                    time: safe.time,
-                    ..SensorFrame::default()
-                },
-                command: safe,
-            })?;
-            r.finish()?;
-        }
-        return Err(anyhow::Error::new(e).context(format!(
-            "safe mode from frame {i} (ITA held at {:.3} mN, MTAs zero)",
-            safe.ita_thrust * 1e3
-        )));
-    }
-    if let Some(r) = recorder {
-        r.finish()?;
-    }
-    let (command_hash, _) = hashes.finish();
-    Ok(crate::pil::ControllerOutcome {
-        frames: n,
-        command_hash,
-        timing,
-        counters: tasks.counters(),
-        dfac_tasks: None,
-        link: None,
-        release_latency: Vec::new(),
-    })
 }

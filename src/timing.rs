@@ -21,7 +21,7 @@
 //!
 //! Results folder (default `runs/timing-<UTC time>`): `timing.json` (the executive's
 //! [`TimingReport`] with the real-time set-up, the arguments, the machine), `timing.md` (the
-//! tables of [`timing_section`]), `release_latency.svg` and `release_latency.csv` (a 1 us bin
+//! tables of [`dfac_executive::markdown::timing_section`]), `release_latency.svg` and `release_latency.csv` (a 1 us bin
 //! histogram of the release latency; bins are truncated to whole microseconds as cyclictest
 //! does), `release_latency_frames.csv` (every scheduled release's latency in ns, in release
 //! order, for exact pooled quantiles; a release skipped by the overrun policy is counted at its
@@ -39,7 +39,6 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context};
 use serde::Serialize;
 
-use dfac_executive::report::Distribution;
 use dfac_executive::rt::{self, RtConfig, RtOutcome, RtReport};
 use dfac_executive::telemetry::{self, TelemetryRx};
 use dfac_executive::{
@@ -114,54 +113,12 @@ pub struct TimingArgs {
     pub trace: Option<PathBuf>,
     /// Inject an overrun: task TASK busy-waits MS more milliseconds on the wall clock, in
     /// every release or only in the release of frame FRAME (repeatable, at most four).
-    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = parse_overrun)]
-    pub overrun: Vec<Overrun>,
+    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = crate::flight::parse_overrun)]
+    pub overrun: Vec<crate::flight::Overrun>,
     /// Run the LET tasks inline after the 10 Hz chain (the cyclic mode, as on a target
     /// without threads) instead of on their own preemptible threads.
     #[arg(long)]
     pub cyclic: bool,
-}
-
-/// An overrun to inject (`--overrun`).
-#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
-pub struct Overrun {
-    /// Task name.
-    pub task: String,
-    /// Extra wall time, ms.
-    pub ms: f64,
-    /// Only in this frame's release.
-    pub frame: Option<u64>,
-}
-
-/// Parses `TASK:MS[@FRAME]`.
-pub fn parse_overrun(s: &str) -> Result<Overrun, String> {
-    let (task, rest) = s
-        .split_once(':')
-        .ok_or_else(|| format!("--overrun {s:?}: expected TASK:MS[@FRAME]"))?;
-    let (ms, frame) = match rest.split_once('@') {
-        Some((m, f)) => (
-            m,
-            Some(
-                f.parse::<u64>()
-                    .map_err(|e| format!("--overrun {s:?}: FRAME {f:?}: {e}"))?,
-            ),
-        ),
-        None => (rest, None),
-    };
-    let ms: f64 = ms
-        .parse()
-        .map_err(|e| format!("--overrun {s:?}: MS {ms:?}: {e}"))?;
-    if !(ms.is_finite() && ms > 0.0 && ms <= 60_000.0) {
-        return Err(format!("--overrun {s:?}: MS = {ms} must be in (0, 60000]"));
-    }
-    if task.is_empty() {
-        return Err(format!("--overrun {s:?}: TASK is empty"));
-    }
-    Ok(Overrun {
-        task: task.to_string(),
-        ms,
-        frame,
-    })
 }
 
 /// The arguments as recorded in `timing.json`.
@@ -522,7 +479,7 @@ fn drive<B: Send>(
     bus: &mut B,
     logs: LogFiles,
     dma_latency_us: i32,
-    overruns: &[Overrun],
+    overruns: &[crate::flight::Overrun],
     cyclic: bool,
 ) -> anyhow::Result<(Timed, RtReport)> {
     let samples = usize::try_from(frames)
@@ -1027,234 +984,7 @@ fn machine() -> Machine {
     }
 }
 
-fn us(ns: u64) -> String {
-    format!("{:.2}", ns as f64 / 1e3)
-}
-
-fn outcome(o: &RtOutcome) -> String {
-    match o {
-        RtOutcome::NotRequested => "not requested".into(),
-        RtOutcome::Applied => "applied".into(),
-        RtOutcome::Refused { reason, .. } => format!("refused: {reason}"),
-    }
-}
-
-/// One markdown table row of a distribution, in us.
-pub fn dist_row(name: &str, d: &Distribution) -> String {
-    format!(
-        "| {name} | {} | {} | {} | {} | {} | {} | {:.2} |\n",
-        d.count,
-        us(d.min_ns),
-        us(d.p50_ns),
-        us(d.p99_ns),
-        us(d.p9999_ns),
-        us(d.max_ns),
-        d.mean_ns / 1e3
-    )
-}
-
-/// The timing tables of a [`TimingReport`] in markdown: per task execution time and pWCET,
-/// per frame release latency, response time and counters, and the schedulability analysis.
-/// The same section can be appended to any run's report.
-pub fn timing_section(r: &TimingReport) -> String {
-    let mut s = String::new();
-    let period_ms = r.frame_period_ns as f64 / 1e6;
-    let c = &r.counters;
-    let _ = writeln!(
-        s,
-        "Clock `{:?}`, base frame {period_ms} ms, overrun policy `{:?}`, CPU time `{:?}`.\n",
-        r.clock, r.overrun_policy, r.cpu_time
-    );
-    if let Some(rt) = &r.rt {
-        let _ = writeln!(
-            s,
-            "Real-time set-up: SCHED_FIFO {} ({}); mlockall ({}); affinity {} ({}).\n",
-            rt.requested
-                .fifo_priority
-                .map_or("-".to_string(), |p| p.to_string()),
-            outcome(&rt.fifo),
-            outcome(&rt.mlockall),
-            rt.requested
-                .cpu
-                .map_or("-".to_string(), |p| format!("CPU {p}")),
-            outcome(&rt.affinity),
-        );
-    }
-    s.push_str("### Per frame\n\n");
-    s.push_str("| us | count | min | p50 | p99 | p99.99 | max | mean |\n|---|---|---|---|---|---|---|---|\n");
-    s.push_str(&dist_row("release latency", &r.release_latency));
-    s.push_str(&dist_row("response time", &r.response));
-    let _ = writeln!(
-        s,
-        "\nFrames run {}, overruns {}, skipped {}, late {}, budget violations {}, telemetry \
-         events dropped {}, log events suppressed {}.\n",
-        c.frames,
-        c.overruns,
-        c.skipped,
-        c.late,
-        c.budget_violations,
-        c.telemetry_dropped,
-        c.log_suppressed
-    );
-    if !r.groups.is_empty() {
-        s.push_str("### Rate groups\n\nThe dispatcher's frame runs the direct tasks (the 10 Hz chain) in precedence order; each LET task runs on its view, sampled at its release and published at its deadline (its next release), on its own thread below the dispatcher in the preemptive mode.\n\n");
-        s.push_str("| group | period (frames) | offset | OS prio | deadline ms | releases | deadline misses | cycle slips | latency p50 us | latency max us | response p99 us | response max us |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-        for g in &r.groups {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                g.name,
-                g.period_frames,
-                g.offset_frames,
-                g.priority,
-                g.deadline_ns as f64 / 1e6,
-                g.releases,
-                g.deadline_misses,
-                g.cycle_slips,
-                us(g.release_latency.p50_ns),
-                us(g.release_latency.max_ns),
-                us(g.response.p99_ns),
-                us(g.response.max_ns),
-            );
-        }
-        s.push('\n');
-    }
-    for a in &r.rta_groups {
-        let _ = writeln!(
-            s,
-            "### RTA of the rate groups with preemption ({}): {}\n\nR = C(chain up to the task) + sum over higher groups of ceil(R / T_h) C_h, from the group's release, against the group's deadline.\n\n| group | deadline us | task | C us | R us | meets |\n|---|---|---|---|---|---|",
-            a.basis,
-            if a.schedulable { "schedulable" } else { "NOT schedulable" }
-        );
-        for (g, d, tasks) in &a.groups {
-            for (n, c, r, m) in tasks {
-                let _ = writeln!(
-                    s,
-                    "| {g} | {} | {n} | {} | {} | {} |",
-                    us(*d),
-                    us(*c),
-                    us(*r),
-                    if *m { "yes" } else { "NO" }
-                );
-            }
-        }
-        s.push('\n');
-    }
-    s.push_str("### Per task: execution time (wall clock, includes the executive's dispatch and measurement)\n\n");
-    s.push_str("| task | prio | period (frames) | offset | releases | min us | p50 us | p99 us | p99.99 us | max us | CPU p50 us | CPU max us | budget us | over budget |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for t in &r.tasks {
-        let d = &t.exec_wall;
-        let (cp50, cmax) = t
-            .exec_cpu
-            .map_or(("-".into(), "-".into()), |c| (us(c.p50_ns), us(c.max_ns)));
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            t.name,
-            t.priority,
-            t.period_frames,
-            t.offset_frames,
-            t.releases,
-            us(d.min_ns),
-            us(d.p50_ns),
-            us(d.p99_ns),
-            us(d.p9999_ns),
-            us(d.max_ns),
-            cp50,
-            cmax,
-            t.budget_ns.map_or("-".into(), us),
-            t.budget_violations
-        );
-    }
-    s.push_str("\n### Per task: pWCET estimate (EVT, block maxima, Gumbel by PWM; an estimate, not a bound)\n\n");
-    s.push_str(
-        "Exceedance probability per release. KS p is approximate (parameters estimated); \
-                the fit is rejected at 5 % when A*^2 > 0.757 (Stephens), and then the estimate \
-                should not be used.\n\n",
-    );
-    s.push_str("| task | block x blocks | observed max us | 1e-3 | 1e-4 | 1e-5 | 1e-6 | 1e-7 | 1e-8 | 1e-9 | KS D | KS p | A*^2 | fit |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for t in &r.tasks {
-        match &t.pwcet {
-            Some(p) => {
-                let pts: Vec<String> = p
-                    .points
-                    .iter()
-                    .map(|x| format!("{:.2}", x.ns / 1e3))
-                    .collect();
-                let _ = writeln!(
-                    s,
-                    "| {} | {} x {} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {} |",
-                    t.name,
-                    p.block,
-                    p.blocks,
-                    p.observed_max / 1e3,
-                    pts.join(" | "),
-                    p.ks_d,
-                    p.ks_p,
-                    p.ad_a2,
-                    if p.rejected_5pct {
-                        "rejected at 5 %"
-                    } else {
-                        "not rejected"
-                    }
-                );
-            }
-            None => {
-                let _ = writeln!(
-                    s,
-                    "| {} | - | {:.2} | {} | - | - | - | {} |",
-                    t.name,
-                    t.exec_wall.max_ns as f64 / 1e3,
-                    ["-"; 7].join(" | "),
-                    t.pwcet_unavailable.as_deref().unwrap_or("unavailable")
-                );
-            }
-        }
-    }
-    s.push_str("\n### Schedulability (rate-monotonic, exact response-time analysis, deadline = period)\n\n");
-    let mut analyses = vec![&r.rta_measured];
-    if let Some(b) = &r.rta_budget {
-        analyses.push(b);
-    }
-    for a in analyses {
-        let _ = writeln!(
-            s,
-            "Basis `{}`: utilisation {:.5}, Liu-Layland bound {:.5} ({}), RTA {}; largest \
-             frame demand {} us ({} the base frame).\n",
-            a.basis,
-            a.utilisation,
-            a.liu_layland_bound,
-            if a.utilisation <= a.liu_layland_bound {
-                "U below it"
-            } else {
-                "U above it"
-            },
-            if a.schedulable {
-                "schedulable"
-            } else {
-                "NOT schedulable"
-            },
-            us(a.frame_demand_ns),
-            if a.frame_fits { "fits in" } else { "exceeds" }
-        );
-        s.push_str("| task | C us | T us | R us | meets |\n|---|---|---|---|---|\n");
-        for e in &a.tasks {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} |",
-                e.name,
-                us(e.c_ns),
-                us(e.t_ns),
-                us(e.response_ns),
-                if e.meets { "yes" } else { "NO" }
-            );
-        }
-        s.push('\n');
-    }
-    s
-}
+use dfac_executive::markdown::{outcome, timing_section, us};
 
 fn markdown(f: &TimingFile) -> String {
     let mut s = String::new();
@@ -1427,7 +1157,7 @@ fn summary(f: &TimingFile, rt: &RtReport) -> String {
 
 /// `runs/timing-<UTC yyyymmddThhmmss>`.
 pub fn default_out_dir() -> PathBuf {
-    Path::new("runs").join(format!("timing-{}", crate::runner::utc_stamp()))
+    Path::new("runs").join(format!("timing-{}", crate::results::utc_stamp()))
 }
 
 #[cfg(test)]
@@ -1437,30 +1167,6 @@ mod tests {
     #[test]
     fn bins_truncate_to_whole_microseconds() {
         assert_eq!(bins(&[0, 999, 1000, 2999]), [2, 1, 1]);
-    }
-
-    #[test]
-    fn overrun_arguments_parse_or_name_the_part() {
-        assert_eq!(
-            parse_overrun("ml3_correction:150@23").unwrap(),
-            Overrun {
-                task: "ml3_correction".into(),
-                ms: 150.0,
-                frame: Some(23)
-            }
-        );
-        assert_eq!(parse_overrun("ml2:0.5").unwrap().frame, None);
-        for (bad, part) in [
-            ("ml2", "expected TASK:MS[@FRAME]"),
-            ("ml2:x", "MS \"x\""),
-            ("ml2:-1", "must be in (0, 60000]"),
-            ("ml2:nan", "must be in (0, 60000]"),
-            ("ml2:1@y", "FRAME \"y\""),
-            (":1", "TASK is empty"),
-        ] {
-            let e = parse_overrun(bad).unwrap_err();
-            assert!(e.contains(part), "{bad}: {e}");
-        }
     }
 
     #[test]

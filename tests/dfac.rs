@@ -2188,9 +2188,9 @@ mod results_folders {
     fn two_runs_at_once_without_out_end_in_two_folders() {
         let dir = temp_dir("unique");
         // Start both just after a second boundary, so that their default names collide.
-        let s0 = dfac::runner::utc_stamp();
+        let s0 = dfac::results::utc_stamp();
         let t0 = std::time::Instant::now();
-        while dfac::runner::utc_stamp() == s0 && t0.elapsed().as_secs_f64() < 1.5 {
+        while dfac::results::utc_stamp() == s0 && t0.elapsed().as_secs_f64() < 1.5 {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         let start = || {

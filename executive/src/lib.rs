@@ -47,6 +47,7 @@ pub mod analysis;
 pub mod clock;
 pub mod evidence;
 mod exec;
+pub mod markdown;
 pub mod report;
 pub mod rt;
 pub mod task;

@@ -133,7 +133,7 @@ pub struct Summary {
     /// Start-up: excursion during acquisition and time to steady state (closed loop).
     pub acquisition: Option<acquisition::AcquisitionStats>,
     /// The plant's view of the link in a wall-clock PIL run.
-    pub pil_link: Option<crate::pil::PlantLink>,
+    pub pil_link: Option<crate::link::PlantLink>,
     /// Files written.
     pub files: Vec<String>,
 }
@@ -245,7 +245,7 @@ pub fn write(
     let summary = analyse(scn, run, out, mode)?;
     let mut md = markdown(&summary);
     if let Some(link) = &run.link {
-        md.push_str(&crate::pil::link_section(link));
+        md.push_str(&crate::link::link_section(link));
     }
     let title = match run.timing.clock {
         dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
@@ -253,7 +253,7 @@ pub fn write(
     };
     let who = if run.link.is_some() { "plant " } else { "" };
     let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
-    md.push_str(&crate::timing::timing_section(&run.timing));
+    md.push_str(&dfac_executive::markdown::timing_section(&run.timing));
     crate::results::write(&out.join("report.md"), md).context("writing report.md")?;
     Ok(summary)
 }
