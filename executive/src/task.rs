@@ -413,29 +413,21 @@ impl<'a, B: ?Sized, const N: usize> TableBuilder<'a, B, N> {
                 }
             }
         }
-        // Insertion sorts (stable, in place, no allocation): N is small.
-        let key = |s: &TaskSpec, d: usize| (s.period, d);
-        for i in 1..entries.len() {
-            let mut j = i;
-            while j > 0
-                && key(&entries[j - 1].spec, entries[j - 1].declared)
-                    > key(&entries[j].spec, entries[j].declared)
-            {
-                entries.swap(j - 1, j);
-                j -= 1;
-            }
-        }
-        for i in 1..lets.len() {
-            let mut j = i;
-            while j > 0
-                && key(&lets[j - 1].spec, lets[j - 1].declared)
-                    > key(&lets[j].spec, lets[j].declared)
-            {
-                lets.swap(j - 1, j);
-                j -= 1;
-            }
-        }
+        // Rate-monotonic order: shorter period first, ties in declaration order.
+        rm_sort(&mut entries, |e| (e.spec.period, e.declared));
+        rm_sort(&mut lets, |e| (e.spec.period, e.declared));
         Ok(TaskTable { entries, lets })
+    }
+}
+
+/// Insertion sort by `key` (stable, in place, no allocation: N is small).
+fn rm_sort<T>(v: &mut [T], key: impl Fn(&T) -> (u32, usize)) {
+    for i in 1..v.len() {
+        let mut j = i;
+        while j > 0 && key(&v[j - 1]) > key(&v[j]) {
+            v.swap(j - 1, j);
+            j -= 1;
+        }
     }
 }
 
