@@ -268,6 +268,16 @@ pub struct Executive<'a, B: ?Sized, C: Clock, const N: usize> {
     priorities: heapless::Vec<i32, N>,
 }
 
+/// The extra wall time injected into `task`'s release of `frame`, ns.
+#[inline]
+fn injected(injections: &[Injection], task: &'static str, frame: u64) -> u64 {
+    injections
+        .iter()
+        .filter(|j| j.task == task && j.at.is_none_or(|a| a == frame))
+        .map(|j| j.extra_ns)
+        .sum()
+}
+
 #[inline]
 fn spin_until(t: u64) -> u64 {
     loop {
@@ -354,15 +364,6 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                 name: format!("{task} (a fifth injection)"),
                 known: "at most four injections".into(),
             })
-    }
-
-    #[inline]
-    fn injected(&self, task: &'static str, frame: u64) -> u64 {
-        self.injections
-            .iter()
-            .filter(|j| j.task == task && j.at.is_none_or(|a| a == frame))
-            .map(|j| j.extra_ns)
-            .sum()
     }
 
     /// Starts every task ([`Task::start`]; a failure is counted under its policy: safe mode
@@ -541,11 +542,12 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                 }
             }
             if spec.released(k) {
-                let st = &mut self.lets[j];
+                let free = self.lets[j].outstanding.is_none();
                 let e = &mut self.table.lets[j];
-                match (st.outstanding, e.view.as_deref_mut()) {
-                    (None, Some(view)) => {
+                match (free, e.view.take()) {
+                    (true, Some(view)) => {
                         (e.io.sample)(spec.name(), view, bus);
+                        let st = &mut self.lets[j];
                         st.outstanding = Some(k);
                         st.missed = false;
                         self.evidence.groups[j].releases += 1;
@@ -559,36 +561,28 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                         }
                         match &self.workers {
                             Some(w) => {
-                                let view = e.view.take().expect("matched Some above");
                                 let job = Job {
                                     frame: k,
                                     view,
-                                    spin_ns: 0,
+                                    spin_ns: injected(&self.injections, spec.name(), k),
                                     result: Ok(()),
                                     start: 0,
                                     end: 0,
                                     cpu_ns: None,
                                 };
-                                let spin = self
-                                    .injections
-                                    .iter()
-                                    .filter(|x| {
-                                        x.task == spec.name() && x.at.is_none_or(|a| a == k)
-                                    })
-                                    .map(|x| x.extra_ns)
-                                    .sum();
-                                let job = Job {
-                                    spin_ns: spin,
-                                    ..job
-                                };
                                 // Cannot be full: one job per LET task is ever out.
                                 let _ = w[j].0.to_worker.push(job);
                                 w[j].1.unpark();
                             }
-                            None => st.inline = true,
+                            None => {
+                                e.view = Some(view);
+                                st.inline = true;
+                            }
                         }
                     }
-                    _ => {
+                    (_, view) => {
+                        // The previous job still holds the view (or runs): a cycle slip.
+                        e.view = view;
                         self.evidence.groups[j].cycle_slips += 1;
                         self.evidence.counters.cycle_slips += 1;
                         if let Some(t) = &mut self.trace {
@@ -614,7 +608,7 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                 continue;
             }
             let name = self.table.lets[j].spec.name();
-            let spin = self.injected(name, k);
+            let spin = injected(&self.injections, name, k);
             let e = &mut self.table.lets[j];
             let (Some(task), Some(view)) = (e.task.as_deref_mut(), e.view.take()) else {
                 continue;
@@ -689,7 +683,7 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
             let spin = if self.injections.is_empty() {
                 0
             } else {
-                self.injected(spec.name(), k)
+                injected(&self.injections, spec.name(), k)
             };
             let result = self.table.entries[i].task.run(k, bus);
             let mut t1 = mono_ns();
