@@ -616,20 +616,24 @@ where
     pub fn check_peer(&self) -> Result<(), TransportError> {
         match peer_state(&self.peer) {
             PeerState::Alive | PeerState::Unknown => Ok(()),
-            state => {
-                if state == PeerState::Dead {
-                    let _ = self.node.try_cleanup_dead_nodes();
-                }
-                Err(self.gone(state))
-            }
+            state => Err(self.gone(state)),
         }
     }
 
     /// The error for a peer found in `state` (dead or gone).
     pub fn gone(&self, state: PeerState) -> TransportError {
         if state == PeerState::Dead {
-            // Its leftovers (shared memory, node entry) go now, not at the next start.
-            let _ = self.node.try_cleanup_dead_nodes();
+            // Its leftovers (shared memory, node entry) go now, not at the next start. Another
+            // process cleaning or starting at the same moment can make one attempt fail, and
+            // the result was ignored: retry for up to 100 ms (the peer is dead, the run is
+            // ending: this is off any frame's path) until the registry no longer lists it.
+            for _ in 0..20 {
+                let _ = self.node.try_cleanup_dead_nodes();
+                if peer_state(&self.peer) != PeerState::Dead {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
         }
         TransportError::PeerGone {
             peer: self.peer.clone(),
