@@ -88,6 +88,7 @@ fn lockstep_frames_do_not_allocate() {
 
 #[test]
 fn wall_clock_frames_with_overruns_do_not_allocate() {
+    let _wall = crate::wall_clock();
     let mut task = |frame: u64, _: &mut ()| {
         if frame % 10 == 5 {
             burn(1_500_000);
@@ -116,6 +117,7 @@ fn wall_clock_frames_with_overruns_do_not_allocate() {
 /// in the same window as the dispatcher's frames.
 #[test]
 fn preemptive_frames_do_not_allocate_in_either_thread() {
+    let _wall = crate::wall_clock();
     use dfac_executive::{LetIo, Preemption};
     let mut fast = |_: u64, b: &mut u64| *b += 1;
     let mut slow = |k: u64, v: &mut u64| {

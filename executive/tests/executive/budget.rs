@@ -7,6 +7,7 @@ use std::time::Duration;
 
 #[test]
 fn budget_violations_are_flagged_counted_and_logged_throttled() {
+    let _wall = crate::wall_clock();
     let mut heavy = |_: u64, _: &mut ()| burn(200_000);
     let mut light = |_: u64, _: &mut ()| {};
     let table = TaskTable::<(), 2>::builder()

@@ -33,6 +33,7 @@ fn run<C: Clock>(
     burn_ns: u64,
     frames: u64,
 ) -> (Vec<(u64, u64)>, dfac_executive::Counters) {
+    let _wall = crate::wall_clock();
     let mut writer = |k: u64, b: &mut Bus| {
         b.seen = b.y;
         b.x = k;
@@ -213,6 +214,7 @@ fn errors_follow_the_declared_policy() {
 #[test]
 #[cfg(target_os = "linux")]
 fn a_long_let_job_is_preempted_and_the_fast_frames_keep_their_deadlines() {
+    let _wall = crate::wall_clock();
     let prio = 60;
     let rt = dfac_executive::rt::apply_quiet(&dfac_executive::rt::RtConfig {
         fifo_priority: Some(prio),

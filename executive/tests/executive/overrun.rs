@@ -14,6 +14,7 @@ use std::time::Duration;
 const BURN_FRAME: u64 = 5;
 
 fn run(policy: OverrunPolicy) -> (Vec<FrameOutcome>, dfac_executive::Counters, Vec<Event>) {
+    let _wall = crate::wall_clock();
     let mut task = |frame: u64, _: &mut ()| {
         if frame == BURN_FRAME {
             burn(2_500_000);
