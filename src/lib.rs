@@ -4,6 +4,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod exit;
 pub mod flight;
 pub mod link;
 pub mod monitor;

@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 
 use std::time::Duration;
 
+use dfac::exit;
 use dfac::results::{self, Staging, TargetError};
 use dfac::runner::{self, RunOptions};
 use dfac::scenario::{Overrides, Scenario, DEFAULT_TOML};
@@ -132,6 +133,10 @@ struct LinkArgs {
     /// once: ~12x slower lockstep here, but kinder when several runs share the cores).
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(0..=MAX_SPIN_US))]
     spin_us: u64,
+    /// Set by `dfac pil`: its pid; this process is sent SIGTERM when that process ends
+    /// (PR_SET_PDEATHSIG), so a killed `dfac pil` leaves no orphans.
+    #[arg(long, hide = true, value_name = "PID")]
+    parent_pid: Option<u32>,
 }
 
 /// Frame timing of a wall-clock PIL run.
@@ -356,8 +361,20 @@ macro_rules! say_raw {
     }};
 }
 
-/// An error with its exit code.
+/// An error with the exit code of its call site, used when no cause in its chain has a kind
+/// of its own (`dfac::exit::code`).
 struct Failure(u8, anyhow::Error);
+
+/// Termination requests (SIGINT, SIGTERM, SIGHUP) stop the run at a frame boundary instead of
+/// killing it (`dfac_ipc::process`); a PIL child also ends with its parent.
+fn stop_on_signals(parent: Option<u32>) -> Result<(), Failure> {
+    let r = match parent {
+        Some(p) => dfac_ipc::process::die_with_parent(p),
+        None => dfac_ipc::process::handle_termination(),
+    };
+    r.context("installing the signal handlers")
+        .map_err(|e| Failure(3, e))
+}
 
 fn load(args: &ScenarioArgs) -> Result<Scenario, Failure> {
     let overrides = Overrides {
@@ -417,6 +434,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             telemetry_every,
             quiet,
         } => {
+            stop_on_signals(None)?;
             let scn = load(&scenario)?;
             let mode = if open_loop { Mode::Open } else { Mode::Closed };
             let place = Place::Staged(stage(&scn, out, force)?);
@@ -425,12 +443,18 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Plant {
             wall,
             scenario,
-            link: LinkArgs { run_id, spin_us },
+            link:
+                LinkArgs {
+                    run_id,
+                    spin_us,
+                    parent_pid,
+                },
             out,
             staged,
             telemetry_every,
             quiet,
         } => {
+            stop_on_signals(parent_pid)?;
             let scn = load(&scenario)?;
             let mode = match wall.wall_clock()? {
                 Some(wc) => Mode::WallClock(run_id, wc),
@@ -475,10 +499,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Controller {
             wall,
             scenario,
-            link: LinkArgs { run_id, spin_us },
+            link:
+                LinkArgs {
+                    run_id,
+                    spin_us,
+                    parent_pid,
+                },
             out,
             record,
         } => {
+            stop_on_signals(parent_pid)?;
             let scn = load(&scenario)?;
             let r = match wall.wall_clock()? {
                 Some(wc) => dfac::pil::controller(&scn, &run_id, &wc, record.as_deref()),
@@ -486,7 +516,20 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     dfac::pil::lockstep_controller(&scn, &run_id, wait(spin_us), record.as_deref())
                 }
             }
-            .map_err(|e| Failure(4, e))?;
+            .map_err(|e| {
+                // The plant's folder (`dfac pil`'s): marked by the process that failed.
+                let code = dfac::exit::code(&e, exit::LINK);
+                match out
+                    .as_deref()
+                    .map(|d| results::mark_incomplete(d, &format!("controller: {e:#}"), code))
+                {
+                    Some(Err(m)) => Failure(
+                        code,
+                        e.context(format!("(marking the folder incomplete failed too: {m})")),
+                    ),
+                    _ => Failure(code, e),
+                }
+            })?;
             say!(
                 "dfac controller: {} frames answered, command hash {}",
                 r.frames,
@@ -530,6 +573,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             telemetry_every,
             quiet,
         } => {
+            stop_on_signals(None)?;
             let wall = if wall_clock {
                 timing.ns()?;
                 Some(PilWall {
@@ -638,16 +682,30 @@ fn stage(scn: &Scenario, out: Option<PathBuf>, force: bool) -> Result<Staging, F
     Staging::begin(target, unique, force).map_err(|e| Failure(3, e))
 }
 
-/// `e`, saying where the partial results of a failed run are.
-fn kept(place: &Place, e: anyhow::Error) -> anyhow::Error {
-    match place {
+/// `e` (exit code `code` unless its kind says otherwise), its folder marked incomplete
+/// (`INCOMPLETE`, with the reason), saying where the partial results of a failed run are.
+fn kept(place: &Place, e: anyhow::Error, code: u8) -> Failure {
+    let code = dfac::exit::code(&e, code);
+    let dir = match place {
+        Place::Staged(s) => s.dir(),
+        Place::Direct { dir, .. } => dir.as_path(),
+    };
+    let e = match results::mark_incomplete(dir, &format!("{e:#}"), code) {
+        Ok(()) => e,
+        Err(m) => e.context(format!(
+            "(marking {} incomplete failed too: {m})",
+            dir.display()
+        )),
+    };
+    let e = match place {
         Place::Staged(s) => e.context(format!(
             "the run did not complete; its partial results are kept in {} (not renamed to {})",
             s.dir().display(),
             s.target().display()
         )),
         Place::Direct { .. } => e,
-    }
+    };
+    Failure(code, e)
 }
 
 /// Run the plant with a law in this process (or answered by a controller process), write the
@@ -670,7 +728,7 @@ fn simulate(
     };
     let fail = |code: u8| {
         let place = &place;
-        move |e: anyhow::Error| Failure(code, kept(place, e))
+        move |e: anyhow::Error| kept(place, e, code)
     };
     results::write(&out_dir.join("scenario.toml"), scn.to_toml())
         .with_context(|| format!("writing {}", out_dir.join("scenario.toml").display()))
@@ -832,12 +890,18 @@ fn pil(
     };
     let mut controller_wall = wall_args(wall.as_ref().and_then(|w| w.controller_cpu));
     let mut plant_wall = wall_args(wall.as_ref().and_then(|w| w.plant_cpu));
+    let parent = std::process::id().to_string();
     let spawn = |role: &str, extra: &[String]| {
+        use std::os::unix::process::CommandExt as _;
         std::process::Command::new(&exe)
             .arg(role)
             .args(["--run-id", &run_id, "--spin-us", &spin_us.to_string()])
+            .args(["--parent-pid", &parent])
             .args(&common)
             .args(extra)
+            // Their own process group: a terminal's Ctrl-C reaches this process only, which
+            // forwards it once (a second one would take the default action in a child).
+            .process_group(0)
             .spawn()
             .with_context(|| format!("starting the {role} process"))
             .map_err(|e| Failure(3, e))
@@ -875,17 +939,34 @@ fn pil(
     let io = |e: anyhow::Error| Failure(3, e.context(partial.clone()));
     let mut plant = spawn("plant", &plant_wall)
         .map_err(|Failure(c, e)| Failure(c, e.context(partial.clone())))?;
-    let p = plant.wait().context("waiting for the plant").map_err(io)?;
-    let c = controller
-        .wait()
-        .context("waiting for the controller")
+    let period_ms = wall.as_ref().map_or(0.0, |w| w.timing.period_ms);
+    let end = supervise(&mut plant, &mut controller, period_ms)
+        .context("waiting for the PIL processes")
         .map_err(io)?;
-    if !matches!((p.code(), c.code()), (Some(0 | 1), Some(0))) {
-        let (pc, cc) = (p.code(), c.code());
-        return Err(Failure(
-            4,
-            anyhow::anyhow!("PIL processes ended with plant {pc:?}, controller {cc:?} (see their messages above); {partial}"),
-        ));
+    let (p, c) = (end.plant, end.controller);
+    let failed = end.stopped.is_some() || !matches!((p.code(), c.code()), (Some(0 | 1), Some(0)));
+    if failed {
+        let what = format!(
+            "PIL processes ended with plant {}, controller {}",
+            status(p),
+            status(c)
+        );
+        let (code, e) = match end.stopped {
+            Some(i) => (i.exit_code(), anyhow::Error::new(i).context(what)),
+            None => {
+                // The first to fail decides: its own input or I/O failure, or a peer failure.
+                let code = match end.first_failed.and_then(|s| s.code()) {
+                    Some(c @ (2 | 3)) => c as u8,
+                    _ => exit::LINK,
+                };
+                (code, anyhow::anyhow!("{what} (see their messages above)"))
+            }
+        };
+        let e = match results::mark_incomplete(&out_dir, &format!("dfac pil: {e:#}"), code) {
+            Ok(()) => e,
+            Err(m) => e.context(format!("(marking the folder incomplete failed too: {m})")),
+        };
+        return Err(Failure(code, e.context(partial)));
     }
     // Complete (TABLE 1 met or not): one report, the controller's part appended to the
     // plant's, and the folder into place.
@@ -901,6 +982,95 @@ fn pil(
                 out_dir.join("report.md").display()
             ),
         )),
+    }
+}
+
+/// How the two PIL children ended.
+struct Ended {
+    plant: std::process::ExitStatus,
+    controller: std::process::ExitStatus,
+    /// The termination request this process received (and forwarded), if any.
+    stopped: Option<dfac_ipc::process::Interrupted>,
+    /// The status of the child that failed first, if one did.
+    first_failed: Option<std::process::ExitStatus>,
+}
+
+/// `exit 3`, `killed by signal 9`.
+fn status(s: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt as _;
+    match (s.code(), s.signal()) {
+        (Some(c), _) => format!("exit {c}"),
+        (None, Some(sig)) => format!("killed by signal {sig}"),
+        _ => format!("{s}"),
+    }
+}
+
+/// Wait for both children of `dfac pil`. A termination request to this process is forwarded
+/// to both at once; when one child fails, the other is sent SIGTERM at once (not left to
+/// find out by a connect or receive time-out). A child still running a grace time after
+/// being told is killed. Polled every 10 ms (this process has nothing else to do).
+fn supervise(
+    plant: &mut std::process::Child,
+    controller: &mut std::process::Child,
+    period_ms: f64,
+) -> std::io::Result<Ended> {
+    use dfac_ipc::process::{send_signal, termination};
+    // A told child stops at its next frame boundary (at most one wall-clock period away) and
+    // writes its partial results; 10 s is far beyond what writing them takes here.
+    let grace = Duration::from_secs(10) + Duration::from_secs_f64(2e-3 * period_ms);
+    let plant_failed = |s: &std::process::ExitStatus| !matches!(s.code(), Some(0 | 1));
+    let controller_failed = |s: &std::process::ExitStatus| s.code() != Some(0);
+    let (mut ps, mut cs) = (None, None);
+    let mut stopped = None;
+    let mut first_failed = None;
+    let mut told: Option<std::time::Instant> = None;
+    let mut killed = false;
+    loop {
+        if ps.is_none() {
+            ps = plant.try_wait()?;
+        }
+        if cs.is_none() {
+            cs = controller.try_wait()?;
+        }
+        if let (Some(p), Some(c)) = (ps, cs) {
+            return Ok(Ended {
+                plant: p,
+                controller: c,
+                stopped,
+                first_failed,
+            });
+        }
+        let signal = if told.is_some() {
+            None
+        } else if let Some(i) = termination() {
+            stopped = Some(i);
+            Some(i.signal)
+        } else {
+            first_failed = ps.filter(plant_failed).or(cs.filter(controller_failed));
+            first_failed.map(|_| libc::SIGTERM)
+        };
+        if let Some(sig) = signal {
+            for (child, done) in [(&*plant, ps), (&*controller, cs)] {
+                if done.is_none() {
+                    // A child that has just exited (not reaped yet) cannot be signalled: fine.
+                    let _ = send_signal(child.id(), sig);
+                }
+            }
+            told = Some(std::time::Instant::now());
+        }
+        if !killed && told.is_some_and(|t| t.elapsed() > grace) {
+            killed = true;
+            for (child, done) in [(&mut *plant, ps), (&mut *controller, cs)] {
+                if done.is_none() {
+                    eprintln!(
+                        "dfac pil: pid {} still running {grace:?} after being told to stop: killed",
+                        child.id()
+                    );
+                    let _ = child.kill();
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
     }
 }
 
@@ -931,6 +1101,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure(code, e)) => {
             eprintln!("dfac: error: {e:#}");
+            // Whatever failed after a termination request is a consequence of the stop.
+            let code = dfac_ipc::process::termination()
+                .map_or_else(|| exit::code(&e, code), |i| i.exit_code());
             ExitCode::from(code)
         }
     }

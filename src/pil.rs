@@ -190,6 +190,10 @@ pub fn plant(
         if error.is_some() || k > n {
             return;
         }
+        if let Err(e) = dfac_ipc::process::check() {
+            *error = Some(anyhow::Error::new(e).context(format!("release {k}")));
+            return;
+        }
         if let Some([_, ms]) = wc.late_plant.filter(|[f, _]| *f == k) {
             std::thread::sleep(Duration::from_millis(ms)); // fault injection only
         }
@@ -330,11 +334,15 @@ pub fn plant(
     drop(exec);
     rt::reset_policy();
     drop(watch);
+    // After the run (also one that stopped: the frames done are kept): CSVs.
+    let files = write_plant_files(opts, &frames, &stamps, &latency);
     if let Some(e) = error {
-        return Err(e);
+        return Err(match files {
+            Ok(()) => e,
+            Err(f) => e.context(format!("(writing the partial results failed too: {f:#})")),
+        });
     }
-
-    // After the run: hashes, columns, CSVs.
+    files?;
     let mut hashes = Hashes::default();
     let mut columns = Columns::with_capacity(frames.len());
     hashes.telemetry(&s0, &t0);
@@ -343,16 +351,6 @@ pub fn plant(
         hashes.telemetry(s, t);
         columns.push(s, t);
     }
-    if opts.telemetry_every > 0 {
-        let path = opts.out_dir.join("telemetry.csv");
-        let mut w = CsvWriter::create(&path, opts.telemetry_every)
-            .with_context(|| format!("creating {}", path.display()))?;
-        for (s, c, t) in &frames {
-            w.row(s, c, t).context("writing telemetry.csv")?;
-        }
-        w.finish().context("flushing telemetry.csv")?;
-    }
-    write_link_csv(&opts.out_dir.join("link.csv"), &stamps, &latency)?;
     let (command_hash, telemetry_hash) = hashes.finish();
     Ok(RunOutcome {
         frames: n,
@@ -372,6 +370,25 @@ pub fn plant(
             sample_to_publish: Distribution::of(&s2p),
         }),
     })
+}
+
+/// telemetry.csv (every `opts.telemetry_every`-th frame) and link.csv of the frames done.
+fn write_plant_files(
+    opts: &RunOptions,
+    frames: &[(SensorFrame, CommandFrame, TruthFrame)],
+    stamps: &[FrameStamps],
+    latency: &[u64],
+) -> anyhow::Result<()> {
+    if opts.telemetry_every > 0 {
+        let path = opts.out_dir.join("telemetry.csv");
+        let mut w = CsvWriter::create(&path, opts.telemetry_every)
+            .with_context(|| format!("creating {}", path.display()))?;
+        for (s, c, t) in frames {
+            w.row(s, c, t).context("writing telemetry.csv")?;
+        }
+        w.finish().context("flushing telemetry.csv")?;
+    }
+    write_link_csv(&opts.out_dir.join("link.csv"), stamps, latency)
 }
 
 fn write_link_csv(path: &Path, stamps: &[FrameStamps], latency: &[u64]) -> anyhow::Result<()> {
@@ -491,7 +508,12 @@ pub fn lockstep_controller(
     let mut hashes = Hashes::default();
     let n = scn.frames();
     let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
+    let mut stopped: Option<anyhow::Error> = None;
     for i in 0..n {
+        if let Err(e) = dfac_ipc::process::check() {
+            stopped = Some(anyhow::Error::new(e).context(format!("before sensor frame {i}")));
+            break;
+        }
         let s = match side.receive(&wait, GIVE_UP) {
             Ok(s) => s,
             Err(e @ dfac_ipc::transport::TransportError::PeerGone { .. }) => {
@@ -499,7 +521,14 @@ pub fn lockstep_controller(
                 break;
             }
             Err(e) => {
-                return Err(anyhow::Error::new(e).context(format!("waiting for sensor frame {i}")))
+                // A blocking wait ended by the termination signal (EINTR): the stop, not a
+                // link failure.
+                let e = match dfac_ipc::process::check() {
+                    Err(stop) => anyhow::Error::new(e).context(stop),
+                    Ok(()) => anyhow::Error::new(e),
+                };
+                stopped = Some(e.context(format!("waiting for sensor frame {i}")));
+                break;
             }
         };
         anyhow::ensure!(
@@ -536,13 +565,22 @@ pub fn lockstep_controller(
             })?;
             r.finish()?;
         }
-        return Err(anyhow::Error::new(e).context(format!(
+        let e = match dfac_ipc::process::check() {
+            // Stopped together with its plant: the stop is the reason.
+            Err(stop) => anyhow::Error::new(e).context(stop),
+            Ok(()) => anyhow::Error::new(e),
+        };
+        return Err(e.context(format!(
             "safe mode from frame {i} (ITA held at {:.3} mN, MTAs zero)",
             safe.ita_thrust * 1e3
         )));
     }
     if let Some(r) = recorder {
+        // Stopped: the frames answered so far stay a complete, replayable log.
         r.finish()?;
+    }
+    if let Some(e) = stopped {
+        return Err(e);
     }
     let (command_hash, _) = hashes.finish();
     Ok(ControllerOutcome {
@@ -619,6 +657,10 @@ pub fn controller(
         |dfac| -> anyhow::Result<(TimingReport, Vec<(u64, u64)>)> {
             let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
                 if error.is_some() || k >= n {
+                    return;
+                }
+                if let Err(e) = dfac_ipc::process::check() {
+                    *error = Some(anyhow::Error::new(e).context(format!("release {k}")));
                     return;
                 }
                 let d = match side.drain() {

@@ -42,6 +42,29 @@ pub fn write(path: &Path, bytes: impl AsRef<[u8]>) -> io::Result<()> {
     f.flush()
 }
 
+/// The marker of a results folder whose run did not finish: its name.
+pub const INCOMPLETE: &str = "INCOMPLETE";
+
+/// Mark `dir` as the partial results of a run that did not finish: an `INCOMPLETE` file with
+/// the reason and the exit code (appended to, when a second process of the run adds its own).
+/// Such a folder never gets `summary.json`, and `dfac pil` does not assemble a report from it.
+pub fn mark_incomplete(dir: &Path, reason: &str, exit_code: u8) -> io::Result<()> {
+    use io::Write;
+    let path = dir.join(INCOMPLETE);
+    let mut f = OpenOptions::new()
+        .append(true)
+        .create(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(path)?;
+    writeln!(
+        f,
+        "incomplete: the run did not finish\nreason: {}\nexit code: {exit_code}\nat: {} UTC",
+        reason.replace('\n', " "),
+        utc_stamp()
+    )?;
+    f.flush()
+}
+
 /// Read `path` as text without following a symbolic link in its last component.
 pub fn read_to_string(path: &Path) -> io::Result<String> {
     use io::Read;

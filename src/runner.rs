@@ -279,29 +279,54 @@ fn plant_loop(
     let (mut s, mut t) = plant.initial();
     hashes.telemetry(&s, &t);
     let start = Instant::now();
+    let mut stopped = None;
     for i in 0..n {
+        // A termination request stops the run at this frame boundary (one relaxed load).
+        if let Err(e) = dfac_ipc::process::check() {
+            stopped = Some(anyhow::Error::new(e).context(format!("frame {i}")));
+            break;
+        }
         let cmd = match law(&s, &t) {
             Ok(c) => c,
             Err(e) => {
-                pb.finish_and_clear();
-                return Err(e.context(format!("frame {i}")));
+                // A blocking wait ended by the termination signal (EINTR) is the stop.
+                let e = match dfac_ipc::process::check() {
+                    Err(stop) => e.context(stop),
+                    Ok(()) => e,
+                };
+                stopped = Some(e.context(format!("frame {i}")));
+                break;
             }
         };
         hashes.command(&cmd);
         (s, t) = plant.step(&cmd);
         if let Err(e) = plant.check_state() {
-            pb.finish_and_clear();
-            return Err(anyhow::Error::new(e).context("the fine model"));
+            stopped = Some(anyhow::Error::new(e).context("the fine model"));
+            break;
         }
         hashes.telemetry(&s, &t);
         columns.push(&s, &t);
         if let Some(w) = csv.as_mut() {
-            w.row(&s, &cmd, &t).context("writing telemetry.csv")?;
+            if let Err(e) = w.row(&s, &cmd, &t) {
+                stopped = Some(anyhow::Error::new(e).context("writing telemetry.csv"));
+                csv = None; // its writer is broken: nothing more to flush
+                break;
+            }
         }
         if i % 600 == 0 {
             pb.set_position(i);
             pb.set_message(format!("{:.2} h", t.time / 3600.0));
         }
+    }
+    if let Some(e) = stopped {
+        pb.finish_and_clear();
+        // The frames done stay in telemetry.csv, flushed, for the partial results.
+        if let Some(w) = csv {
+            if let Err(f) = w.finish() {
+                return Err(e.context(format!("(flushing telemetry.csv failed too: {f})")));
+            }
+        }
+        return Err(e);
     }
     let wall_time_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();

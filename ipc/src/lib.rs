@@ -18,6 +18,8 @@
 
 mod frames;
 #[cfg(feature = "transport")]
+pub mod process;
+#[cfg(feature = "transport")]
 pub mod transport;
 
 pub use frames::*;

@@ -1,0 +1,142 @@
+//! Exit codes chosen from what went wrong, not from where: the causes in an error's chain are
+//! classified, the innermost classified one decides (it is the root cause: "frame 12: sending
+//! the command: the peer is gone" is a link failure; "writing telemetry.csv: no space left"
+//! an I/O one, whichever command met it). A termination request decides over everything (the
+//! run was stopped; what failed while stopping is a consequence).
+//!
+//! 0 success; 1 a complete run that missed a requirement; 2 bad input; 3 a run-time failure
+//! (I/O, model); 4 a PIL peer or link failure; 128 + n stopped by signal n (130 SIGINT, 143
+//! SIGTERM, 129 SIGHUP).
+
+use dfac_ipc::process::Interrupted;
+use dfac_ipc::transport::TransportError;
+use dfac_sim::SimError;
+use dfac_tasks::dfac::DfacError;
+
+use crate::scenario::ScenarioError;
+
+/// A complete run that missed a requirement (TABLE 1, or replay found a difference).
+pub const REQUIREMENT: u8 = 1;
+/// Bad input: scenario, flags, a refused results folder, a malformed log.
+pub const INPUT: u8 = 2;
+/// A run-time failure: I/O, the model.
+pub const RUNTIME: u8 = 3;
+/// A processor-in-the-loop peer or its link failed.
+pub const LINK: u8 = 4;
+
+/// What one cause in a chain says about the exit code, if anything.
+fn classify(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
+    if e.is::<std::io::Error>() {
+        return Some(RUNTIME);
+    }
+    if e.is::<TransportError>() {
+        return Some(LINK);
+    }
+    if e.is::<ScenarioError>() || e.is::<DfacError>() {
+        return Some(INPUT);
+    }
+    match e.downcast_ref::<SimError>() {
+        Some(SimError::Config { .. }) => Some(INPUT),
+        Some(_) => Some(RUNTIME),
+        None => None,
+    }
+}
+
+/// The exit code of `e`; `default` when no cause in its chain is classified.
+pub fn code(e: &anyhow::Error, default: u8) -> u8 {
+    if let Some(i) = interrupted(e) {
+        return i.exit_code();
+    }
+    e.chain().filter_map(classify).last().unwrap_or(default)
+}
+
+/// The termination request in `e`'s chain, if it was stopped by one.
+pub fn interrupted(e: &anyhow::Error) -> Option<Interrupted> {
+    // anyhow's own downcast sees a context value as well as a wrapped error.
+    e.downcast_ref::<Interrupted>().copied()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anyhow::Context as _;
+
+    fn io(kind: std::io::ErrorKind) -> anyhow::Error {
+        anyhow::Error::new(std::io::Error::from(kind))
+    }
+
+    /// One row per kind of cause, wrapped as the call sites wrap them.
+    #[test]
+    fn the_innermost_classified_cause_decides() {
+        let gone = || {
+            anyhow::Error::new(TransportError::PeerGone {
+                peer: "dfac/r/controller".into(),
+                reason: "dead".into(),
+            })
+        };
+        let rows: Vec<(anyhow::Error, u8, u8)> = vec![
+            // (error, call-site default, expected)
+            (anyhow::anyhow!("plain message"), 4, 4),
+            (
+                io(std::io::ErrorKind::StorageFull).context("writing telemetry.csv"),
+                4,
+                3,
+            ),
+            (gone().context("frame 12"), 3, 4),
+            (
+                anyhow::Error::new(SimError::Config {
+                    key: "plant.spacecraft.mass_kg".into(),
+                    value: "1e-300".into(),
+                    expected: "in [100, 10000]".into(),
+                })
+                .context("building the fine model"),
+                4,
+                2,
+            ),
+            (
+                anyhow::Error::new(SimError::NonFinite {
+                    frame: 7,
+                    state: "NaN".into(),
+                })
+                .context("the fine model"),
+                4,
+                3,
+            ),
+            (
+                anyhow::Error::new(DfacError::CorrectionPeriod(99)).context("building the DFAC"),
+                4,
+                2,
+            ),
+            (
+                anyhow::Error::new(Interrupted {
+                    signal: libc::SIGTERM,
+                })
+                .context("frame 3"),
+                3,
+                143,
+            ),
+            // A stop decides even over an inner I/O failure met while stopping.
+            (
+                io(std::io::ErrorKind::BrokenPipe).context(Interrupted {
+                    signal: libc::SIGINT,
+                }),
+                3,
+                130,
+            ),
+        ];
+        for (i, (e, default, want)) in rows.iter().enumerate() {
+            assert_eq!(code(e, *default), *want, "row {i}: {e:#}");
+        }
+    }
+
+    #[test]
+    fn interrupted_is_found_through_context() {
+        let e = Err::<(), _>(Interrupted {
+            signal: libc::SIGHUP,
+        })
+        .context("frame 9")
+        .unwrap_err();
+        assert_eq!(interrupted(&e).map(|i| i.exit_code()), Some(129));
+        assert!(interrupted(&anyhow::anyhow!("x")).is_none());
+    }
+}
