@@ -7,13 +7,14 @@
 //!
 //! Format (little-endian): magic `DFACLOG1`, u32 version (3), u32 sensor-frame size, u32
 //! command-frame size, u32 fingerprint length + the frame fingerprint (`dfac_ipc::
-//! FRAMES_FINGERPRINT`), u32 scenario length + the resolved scenario TOML, u64 FNV-1a 64 of
-//! all the header bytes before it; then one record per frame: u64 kind, sensor frame bytes,
-//! command frame bytes, FNV-1a 64 of the three; last, an end record (kind 3, the sensor
-//! frame's `frame` = the number of records before it) written when the recording finishes.
-//! A corrupted header is refused; a corrupted record, a truncated log (at a record boundary
-//! too: the end record is missing) or bytes after the end record are reported with the byte
-//! offset, and the records before it are still replayed. Lengths read from the file are
+//! FRAMES_FINGERPRINT`; read if [`dfac_ipc::same_frames`] accepts it: this build's, or an older
+//! build's of the same frame layout), u32 scenario length + the resolved scenario TOML, u64
+//! FNV-1a 64 of all the header bytes before it; then one record per frame: u64 kind, sensor
+//! frame bytes, command frame bytes, FNV-1a 64 of the three; last, an end record (kind 3, the
+//! sensor frame's `frame` = the number of records before it) written when the recording
+//! finishes. A corrupted header is refused; a corrupted record, a truncated log (at a record
+//! boundary too: the end record is missing) or bytes after the end record are reported with the
+//! byte offset, and the records before it are still replayed. Lengths read from the file are
 //! bounded before anything is allocated for them.
 
 use std::fs::File;
@@ -22,7 +23,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use dfac_ipc::{AsBytes, CommandFrame, SensorFrame, FRAMES_FINGERPRINT};
+use dfac_ipc::{same_frames, AsBytes, CommandFrame, SensorFrame, FRAMES_FINGERPRINT};
 
 const MAGIC: &[u8; 8] = b"DFACLOG1";
 const VERSION: u32 = 3;
@@ -222,7 +223,7 @@ pub fn read(path: &Path) -> anyhow::Result<Log> {
     }
     let fp_off = off;
     let fp = take(fp_len, "fingerprint", &mut off)?.to_vec();
-    if fp != FRAMES_FINGERPRINT.as_bytes() {
+    if !same_frames(&fp) {
         return Err(bad(
             fp_off,
             &format!(

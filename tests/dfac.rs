@@ -1963,6 +1963,58 @@ mod replay {
         assert!(what.contains("mta_thrust[3]"), "{what}");
         std::fs::remove_dir_all(dir).ok();
     }
+
+    #[test]
+    fn a_log_from_before_the_layout_fingerprint_still_reads_and_other_frames_are_refused() {
+        // Until the fingerprint covered the frame layout it hashed the text of frames.rs;
+        // every v3 log so far carries this value. Same layout, same bytes: it must still read.
+        const TEXT_FINGERPRINT: &str = "b349bb7d967cb657";
+        assert_ne!(dfac_ipc::FRAMES_FINGERPRINT, TEXT_FINGERPRINT);
+        assert!(dfac_ipc::same_frames(TEXT_FINGERPRINT.as_bytes()));
+        let dir = temp_dir("replay-legacy");
+        let scn = Scenario::default_scenario();
+        let mut plant = dfac_sim::Plant::new(&scn.plant, 1).unwrap();
+        let path = dir.join("new.log");
+        let mut rec = Recorder::create(&path, &scn.to_toml()).unwrap();
+        let (mut s, _) = plant.initial();
+        dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+            for _ in 0..20 {
+                let c = step(&s);
+                rec.record(&s, &c).unwrap();
+                s = plant.step(&c).0;
+            }
+        })
+        .unwrap();
+        rec.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        // The header as the older build wrote it: its fingerprint, checksum recomputed.
+        let with_fingerprint = |fp: &str| {
+            let mut b = bytes.clone();
+            let fp_len = u32::from_le_bytes(b[20..24].try_into().unwrap()) as usize;
+            assert_eq!(fp_len, fp.len());
+            b[24..24 + fp_len].copy_from_slice(fp.as_bytes());
+            let sc_at = 24 + fp_len;
+            let sc_len = u32::from_le_bytes(b[sc_at..sc_at + 4].try_into().unwrap()) as usize;
+            let sum_at = sc_at + 4 + sc_len;
+            let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+            for &x in &b[..sum_at] {
+                h ^= u64::from(x);
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+            b[sum_at..sum_at + 8].copy_from_slice(&h.to_le_bytes());
+            assert_eq!(b.len() - sum_at - 8, 21 * RECORD);
+            b
+        };
+        assert_eq!(with_fingerprint(dfac_ipc::FRAMES_FINGERPRINT), bytes);
+        std::fs::write(dir.join("old.log"), with_fingerprint(TEXT_FINGERPRINT)).unwrap();
+        let r = replay(&dir.join("old.log")).unwrap();
+        assert_eq!(r.frames, 20);
+        assert!(r.first_difference.is_none() && r.defect.is_none(), "{r:?}");
+        std::fs::write(dir.join("other.log"), with_fingerprint("0000000000000000")).unwrap();
+        let e = read(&dir.join("other.log")).err().unwrap().to_string();
+        assert!(e.contains("fingerprint"), "{e}");
+        std::fs::remove_dir_all(dir).ok();
+    }
 }
 
 /// Results folders: refused when not empty, replaced whole with --force, written into a

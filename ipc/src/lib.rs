@@ -22,12 +22,36 @@ pub mod transport;
 
 pub use frames::*;
 
-/// Fingerprint of the frame definitions (FNV-1a 64 of `frames.rs`, computed by `build.rs`):
-/// peers and logs made from different frames carry a different value.
+/// Fingerprint of the frame layout (FNV-1a 64 of each frame's repr, field names and types and
+/// of the flag and mode constants, computed by `build.rs` from `frames.rs`; comments, derives
+/// and impls do not enter it): peers and logs made from different frames carry a different
+/// value.
 pub const FRAMES_FINGERPRINT: &str = env!("DFAC_FRAMES_FP");
+
+/// Whether data carrying the fingerprint `fp` has this build's frames: `fp` is
+/// [`FRAMES_FINGERPRINT`], or the fingerprint of an earlier build (which hashed the text of
+/// `frames.rs`) whose frames had this same layout, so that replay logs written by it still read.
+pub fn same_frames(fp: &[u8]) -> bool {
+    fp == FRAMES_FINGERPRINT.as_bytes()
+        || env!("DFAC_FRAMES_FP_LEGACY")
+            .split(',')
+            .any(|legacy| !legacy.is_empty() && legacy.as_bytes() == fp)
+}
 
 /// DFAC time unit T of the paper, in seconds (10 Hz).
 pub const FRAME_PERIOD_S: f64 = 0.1;
 
 /// Number of micro-thruster assemblies (MTA) on the spacecraft.
 pub const N_MTA: usize = 8;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn this_build_and_the_text_fingerprinted_build_of_the_same_frames_are_the_same_frames() {
+        assert!(super::same_frames(super::FRAMES_FINGERPRINT.as_bytes()));
+        // frames.rs at 3f9a5b2 .. b4bf35c: every replay log v3 written before this fingerprint.
+        assert!(super::same_frames(b"b349bb7d967cb657"));
+        assert!(!super::same_frames(b"0000000000000000"));
+        assert!(!super::same_frames(b""));
+    }
+}
