@@ -1,4 +1,11 @@
 //! Frame definitions. Field units are SI unless the name says otherwise.
+//!
+//! `build.rs` fingerprints the layout these definitions give (each struct's `repr`, name and
+//! fields, and the flag and mode constants), not the text: comments, derives and impls may
+//! change without changing [`crate::FRAMES_FINGERPRINT`].
+#![forbid(unsafe_code)]
+
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 use crate::N_MTA;
 
@@ -16,7 +23,7 @@ pub mod sensor_valid {
 
 /// What the plant's sensors deliver at `t_i` (paper eq. 9-12).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, FromBytes, IntoBytes, Immutable, KnownLayout)]
 pub struct SensorFrame {
     /// Frame number i.
     pub frame: u64,
@@ -55,7 +62,7 @@ pub mod mode {
 
 /// What the controller commands for `[t_i, t_{i+1})` (paper eq. 8, 25).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, FromBytes, IntoBytes, Immutable, KnownLayout)]
 pub struct CommandFrame {
     /// Frame number i of the sensor frame this answers.
     pub frame: u64,
@@ -75,7 +82,9 @@ pub struct CommandFrame {
 /// payload, so command hashes and replay logs never see it). Times are `CLOCK_MONOTONIC`
 /// nanoseconds, one time base for every process of a host.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Default, FromBytes, IntoBytes, Immutable, KnownLayout,
+)]
 pub struct Stamp {
     /// When the data was sampled: for a sensor frame the plant's wake-up for frame i; a
     /// command echoes the origin of the sensor frame it answers (0 = none: a predicted frame).
@@ -86,7 +95,7 @@ pub struct Stamp {
 
 /// Truth from the plant for verification; the controller never sees it.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, FromBytes, IntoBytes, Immutable, KnownLayout)]
 pub struct TruthFrame {
     /// Frame number i.
     pub frame: u64,
@@ -128,51 +137,36 @@ pub struct TruthFrame {
     pub mta_actual: [f64; N_MTA],
 }
 
-/// Byte views of the frames, for hashing and binary logs.
-///
-/// Sound because every frame is `#[repr(C)]`, `Copy`, made only of `u64`, `u32` (in pairs)
-/// and `f64`, so it has no padding bytes (checked below at compile time).
-pub trait AsBytes: Copy {
+/// Byte views of the frames, for hashing and binary logs: a thin safe layer over the
+/// `zerocopy` derives on each frame. `IntoBytes` proves at compile time that a frame has no
+/// padding (every byte initialised), `FromBytes` that every bit pattern is a valid frame (its
+/// fields are `u64`, `u32` and `f64` only), so neither direction needs `unsafe` here.
+pub trait AsBytes: IntoBytes + FromBytes + Immutable + Copy {
     /// The frame's bytes in memory order (native endianness).
-    fn as_bytes(&self) -> &[u8];
+    fn as_bytes(&self) -> &[u8] {
+        IntoBytes::as_bytes(self)
+    }
     /// The frame whose bytes these are (as written by [`AsBytes::as_bytes`] on a host of the
-    /// same endianness); `None` when the length is not the frame's size.
-    fn from_bytes(bytes: &[u8]) -> Option<Self>;
+    /// same endianness); `None` when the length is not the frame's size. Any alignment.
+    fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        Self::read_from_bytes(bytes).ok()
+    }
 }
 
-macro_rules! pod {
+macro_rules! frame {
     ($t:ty, $size:expr) => {
+        // The wire layout: the size is the sum of the field sizes (`IntoBytes` already refuses
+        // padding; this pins the size itself), every frame 8-byte aligned.
         const _: () = assert!(core::mem::size_of::<$t>() == $size);
         const _: () = assert!(core::mem::align_of::<$t>() == 8);
-        impl AsBytes for $t {
-            fn as_bytes(&self) -> &[u8] {
-                // SAFETY: `$t` is repr(C), Copy, has no padding (size asserted above equals the
-                // sum of its field sizes) and no pointers, so all its bytes are initialised.
-                unsafe {
-                    core::slice::from_raw_parts(
-                        (self as *const $t).cast::<u8>(),
-                        core::mem::size_of::<$t>(),
-                    )
-                }
-            }
-            fn from_bytes(bytes: &[u8]) -> Option<Self> {
-                if bytes.len() != core::mem::size_of::<$t>() {
-                    return None;
-                }
-                // SAFETY: `$t` is made only of u64/u32/f64 fields, for which every bit pattern
-                // is valid, has no padding, and `bytes` holds exactly its size; the read is
-                // unaligned-safe.
-                Some(unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<$t>()) })
-            }
-        }
+        impl AsBytes for $t {}
     };
 }
 
-// Sizes are the sums of the field sizes: any padding would make them larger.
-pod!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32);
-pod!(CommandFrame, 8 + 8 + 8 + 8 * N_MTA + 4 + 4);
-pod!(Stamp, 16);
-pod!(
+frame!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32);
+frame!(CommandFrame, 8 + 8 + 8 + 8 * N_MTA + 4 + 4);
+frame!(Stamp, 16);
+frame!(
     TruthFrame,
     8 + 8 + 24 + 24 + 32 + 24 * 8 + 8 * 4 + 8 * N_MTA
 );
@@ -186,14 +180,57 @@ mod tests {
         let before = CommandFrame::default();
         let mut after = before;
         after.health = 1;
-        assert_eq!(after.as_bytes().len(), core::mem::size_of::<CommandFrame>());
-        assert_ne!(before.as_bytes(), after.as_bytes());
+        fn bytes<T: AsBytes>(t: &T) -> &[u8] {
+            AsBytes::as_bytes(t)
+        }
+        assert_eq!(bytes(&after).len(), core::mem::size_of::<CommandFrame>());
+        assert_ne!(bytes(&before), bytes(&after));
         let mut t = TruthFrame::default();
         let t0 = t;
         t.mta_actual[N_MTA - 1] = 1.0;
-        assert_ne!(t0.as_bytes(), t.as_bytes());
+        assert_ne!(bytes(&t0), bytes(&t));
         // Round trip through bytes, and a wrong length is refused.
-        assert_eq!(TruthFrame::from_bytes(t.as_bytes()), Some(t));
-        assert_eq!(CommandFrame::from_bytes(&after.as_bytes()[1..]), None);
+        assert_eq!(<TruthFrame as AsBytes>::from_bytes(bytes(&t)), Some(t));
+        assert_eq!(
+            <CommandFrame as AsBytes>::from_bytes(&bytes(&after)[1..]),
+            None
+        );
+        assert_eq!(<CommandFrame as AsBytes>::from_bytes(&[]), None);
+        let mut long = bytes(&after).to_vec();
+        long.push(0);
+        assert_eq!(<CommandFrame as AsBytes>::from_bytes(&long), None);
+    }
+
+    #[test]
+    fn bytes_are_the_fields_in_declaration_order_at_any_alignment() {
+        // The wire format the replay logs and the command hash were made with: native-endian
+        // fields one after the other, no padding.
+        let c = CommandFrame {
+            frame: 7,
+            time: 0.5,
+            ita_thrust: 1e-3,
+            mta_thrust: core::array::from_fn(|k| k as f64),
+            mode: mode::DFAC,
+            health: 0xdead_beef,
+        };
+        let mut want = [0u8; core::mem::size_of::<CommandFrame>()];
+        let mut at = 0;
+        let mut put = |b: &[u8]| {
+            want[at..at + b.len()].copy_from_slice(b);
+            at += b.len();
+        };
+        put(&c.frame.to_ne_bytes());
+        put(&c.time.to_ne_bytes());
+        put(&c.ita_thrust.to_ne_bytes());
+        for m in c.mta_thrust {
+            put(&m.to_ne_bytes());
+        }
+        put(&c.mode.to_ne_bytes());
+        put(&c.health.to_ne_bytes());
+        assert_eq!(AsBytes::as_bytes(&c), &want[..]);
+        // Decoding copies, so an odd offset in a buffer is fine.
+        let mut odd = [0u8; 1 + core::mem::size_of::<CommandFrame>()];
+        odd[1..].copy_from_slice(&want);
+        assert_eq!(<CommandFrame as AsBytes>::from_bytes(&odd[1..]), Some(c));
     }
 }

@@ -3,8 +3,9 @@
 //! These frames are the only thing `sim` and `tasks` share (ARCHITECTURE.md, dependency
 //! direction). They are plain-old-data so that they can later cross process boundaries
 //! zero-copy over iceoryx2 shared memory: no pointers, no padding holes (every struct is laid
-//! out with 8-byte fields, or 4-byte fields in pairs, and its size is checked at compile time),
-//! and a byte view that is stable for hashing and logs.
+//! out with 8-byte fields, or 4-byte fields in pairs: `zerocopy`'s derives prove it at compile
+//! time, and the sizes are asserted), and a byte view that is stable for hashing and logs
+//! ([`AsBytes`], safe code over those derives).
 //!
 //! Frame `i` is at sim time `t_i = i T`, `T = 0.1 s`. `SensorFrame i` holds what the sensors
 //! deliver at `t_i`; the controller answers with `CommandFrame i`, held by the plant over
