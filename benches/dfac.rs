@@ -2,6 +2,7 @@
 //! scenario at mean solar activity) and of its parts, side by side in one invocation.
 //!
 //! `cargo bench --bench dfac`; figures go to BENCHMARKS.md.
+#![forbid(unsafe_code)]
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};

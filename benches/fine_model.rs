@@ -2,6 +2,7 @@
 //! sensors) and of its components, side by side in one invocation.
 //!
 //! `cargo bench --bench fine_model`; figures go to BENCHMARKS.md.
+#![forbid(unsafe_code)]
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use std::hint::black_box;

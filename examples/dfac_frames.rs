@@ -4,6 +4,7 @@
 //! lockstep executive, or with `hand` the same tasks called in the table's order with the LET
 //! correction's sample, release and publish done by hand (the tasks' own instructions; the
 //! difference is the executive's).
+#![forbid(unsafe_code)]
 
 use dfac::flight;
 use dfac::scenario::{Overrides, Scenario};

@@ -9,6 +9,7 @@
 //! blocking on the event (the `dfac pil` default), iceoryx2 blocking at once, UDS blocking
 //! reads, UDS spinning 50 us on non-blocking reads then blocking. Prints median, p99, p99.9 and
 //! max per variant (pooled over blocks) and the per-block medians.
+#![forbid(unsafe_code)]
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};

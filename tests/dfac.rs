@@ -1,4 +1,5 @@
 //! Whole-run tests of the `dfac` tool: noise shapes, runs, determinism, the command line.
+#![forbid(unsafe_code)]
 
 mod common {
     use std::path::PathBuf;

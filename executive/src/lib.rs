@@ -42,13 +42,17 @@
 //! }
 //! ```
 #![deny(missing_docs)]
+// Unsafe code only for the libc calls of `clock` and `rt`, each block with its SAFETY comment.
+#![deny(unsafe_code)]
 
 pub mod analysis;
+#[allow(unsafe_code)]
 pub mod clock;
 pub mod evidence;
 mod exec;
 pub mod markdown;
 pub mod report;
+#[allow(unsafe_code)]
 pub mod rt;
 pub mod task;
 pub mod telemetry;

@@ -16,9 +16,13 @@
 //! the iceoryx2 publish-subscribe transport between a plant and a controller process.
 #![cfg_attr(not(feature = "transport"), no_std)]
 #![deny(missing_docs)]
+// No unsafe code but iceoryx2's `ZeroCopySend` impls and a `clock_gettime` call in the
+// transport; `frames` forbids it outright.
+#![deny(unsafe_code)]
 
 mod frames;
 #[cfg(feature = "transport")]
+#[allow(unsafe_code)]
 pub mod transport;
 
 pub use frames::*;

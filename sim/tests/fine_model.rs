@@ -1,4 +1,5 @@
 //! Whole-model tests of the fine model: physics, environment, sensors, determinism.
+#![forbid(unsafe_code)]
 
 mod common {
     use dfac_sim::PlantConfig;
