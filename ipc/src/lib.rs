@@ -17,12 +17,11 @@
 #![cfg_attr(not(feature = "transport"), no_std)]
 #![deny(missing_docs)]
 // No unsafe code but iceoryx2's `ZeroCopySend` impls and a `clock_gettime` call in the
-// transport; `frames` forbids it outright.
+// transport, and prctl(2) and kill(2) in `process`; `frames` forbids it outright.
 #![deny(unsafe_code)]
 
 mod frames;
 #[cfg(feature = "transport")]
-// prctl(2) and kill(2): the only unsafe calls, each with its SAFETY line.
 #[allow(unsafe_code)]
 pub mod process;
 #[cfg(feature = "transport")]
