@@ -949,7 +949,7 @@ fn write_histogram(out: &Path, lat: &[u64], report: &TimingReport) -> anyhow::Re
         us(r.p99_ns),
         MaskShape::Piecewise,
     ));
-    plot.save(out.join("release_latency.svg"))
+    plot.save(out.join("release_latency.svg"), crate::report::write_file)
         .context("writing release_latency.svg")
 }
 

@@ -1,5 +1,12 @@
-//! The run report: spectra (Welch), TABLE 1 cells, SVG figures with their data as CSV,
-//! `summary.json` and `report.md`.
+//! `dfac-report`: the run report, and nothing else. From the report columns of a run and the
+//! scenario's `[report]` and `[plant]` sections it computes spectra (Welch), TABLE 1 cells, the
+//! actuator envelope and start-up sections, and writes the SVG figures with their data as CSV
+//! and `summary.json`; it renders `report.md`'s analysis part and the terminal table.
+//!
+//! Dependencies: `dfac-ipc` (frame period, frames for [`Columns`]), `dfac-sim` (plant
+//! configuration, ITA envelope), `dfac-tasks` (the DFAC's counters); never the root package
+//! `dfac`, which builds this crate's inputs from its scenario and run outcome, supplies how
+//! files are created ([`WriteFile`]) and appends the link and timing sections.
 //!
 //! Spectra are of truth signals from the plant, per axis, after `report.transient_s`
 //! (PARAMETERS.md: verification is on truth, after the initial transient). Two Welch estimates:
@@ -9,6 +16,9 @@
 //! brick-wall low-pass of the whole analysed span ([`lowpass`]). The settings used are recorded
 //! in `summary.json`.
 
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+
 pub mod acquisition;
 pub mod envelope;
 pub mod lowpass;
@@ -16,14 +26,20 @@ pub mod psd;
 pub mod svg;
 pub mod table1;
 
+mod columns;
+mod config;
+
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Context;
 use serde::Serialize;
 
-use crate::runner::{DfacCounters, RunOutcome};
-use crate::scenario::Scenario;
+use dfac_sim::PlantConfig;
+use dfac_tasks::dfac::Counters;
+
+pub use columns::Columns;
+pub use config::ReportConfig;
 use lowpass::LowPassRms;
 use psd::{Psd, Welch, WelchConfig};
 use svg::{MaskShape, Plot, Series};
@@ -33,6 +49,53 @@ const FS: f64 = 1.0 / dfac_ipc::FRAME_PERIOD_S;
 const AXES: [&str; 3] = ["x", "y", "z"];
 const WELCH_METHOD: &str =
     "window=hann (periodic), detrend=constant, scaling=density, one-sided, average=mean";
+
+/// Creates one result file with these bytes. The caller's policy, so that the report's files
+/// are created as every other result file of the tool (the root package refuses to write
+/// through a symbolic link).
+pub type WriteFile = fn(&Path, &[u8]) -> std::io::Result<()>;
+
+/// What the report reads of the scenario.
+#[derive(Clone, Copy, Debug)]
+pub struct Setup<'a> {
+    /// The tool and its version, for `summary.json`.
+    pub tool: &'a str,
+    /// Scenario name.
+    pub name: &'a str,
+    /// Run seed.
+    pub seed: u64,
+    /// The `[report]` section.
+    pub config: &'a ReportConfig,
+    /// The fine model's parameters (mass, solar activity, the ITA envelope).
+    pub plant: &'a PlantConfig,
+    /// The scheduled handover, s, when the scenario has an acquisition: the start-up's length
+    /// for a plant without the DFAC's counters (a PIL plant).
+    pub handover_s: Option<f64>,
+}
+
+/// What the report reads of a run. `L` is the plant's view of a PIL link: the report only
+/// copies it into [`Summary::pil_link`].
+#[derive(Clone, Copy, Debug)]
+pub struct Run<'a, L> {
+    /// Frames simulated after frame 0.
+    pub frames: u64,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall time of the simulation loop, s.
+    pub wall_time_s: f64,
+    /// Open-loop ITA thrust, N.
+    pub ita_thrust_n: f64,
+    /// SHA-256 of the command stream.
+    pub command_hash: &'a str,
+    /// SHA-256 of the sensor and truth streams.
+    pub telemetry_hash: &'a str,
+    /// The report columns.
+    pub columns: &'a Columns,
+    /// DFAC counters (closed loop in this process).
+    pub counters: Option<Counters>,
+    /// The plant's view of the link in a wall-clock PIL run.
+    pub link: Option<&'a L>,
+}
 
 /// Welch settings as used, for `summary.json`.
 #[derive(Clone, Debug, Serialize)]
@@ -83,9 +146,9 @@ pub struct DragStats {
     pub max_over_min: f64,
 }
 
-/// `summary.json`.
+/// `summary.json`. `L` is the plant's view of a PIL link (a type of the caller's).
 #[derive(Clone, Debug, Serialize)]
-pub struct Summary {
+pub struct Summary<L> {
     /// Tool and version.
     pub tool: String,
     /// `open_loop` or `closed_loop`.
@@ -129,11 +192,11 @@ pub struct Summary {
     /// Cells failing (PSD or RMS).
     pub table1_failures: usize,
     /// DFAC hygiene and saturation counters (closed loop).
-    pub dfac_counters: Option<DfacCounters>,
+    pub dfac_counters: Option<Counters>,
     /// Start-up: excursion during acquisition and time to steady state (closed loop).
     pub acquisition: Option<acquisition::AcquisitionStats>,
     /// The plant's view of the link in a wall-clock PIL run.
-    pub pil_link: Option<crate::link::PlantLink>,
+    pub pil_link: Option<L>,
     /// Files written.
     pub files: Vec<String>,
 }
@@ -148,6 +211,7 @@ fn pow2_floor(n: usize) -> usize {
 
 /// Write a CSV of spectra: frequency then one column per series.
 fn write_psd_csv(
+    write: WriteFile,
     path: &Path,
     header: &[&str],
     freqs: &[f64],
@@ -163,18 +227,19 @@ fn write_psd_csv(
         }
         s.push('\n');
     }
-    crate::results::write(path, s).with_context(|| format!("writing {}", path.display()))
+    write(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
 }
 
 struct Figures<'a> {
     out: &'a Path,
+    write: WriteFile,
     files: Vec<String>,
 }
 
 impl Figures<'_> {
     fn save(&mut self, name: &str, plot: &Plot) -> anyhow::Result<()> {
         let path = self.out.join(name);
-        plot.save(&path)
+        plot.save(&path, self.write)
             .with_context(|| format!("writing {}", path.display()))?;
         self.files.push(name.to_string());
         Ok(())
@@ -224,7 +289,7 @@ impl Figures<'_> {
         freqs: &[f64],
         cols: &[Vec<f64>],
     ) -> anyhow::Result<()> {
-        write_psd_csv(&self.out.join(name), header, freqs, cols)?;
+        write_psd_csv(self.write, &self.out.join(name), header, freqs, cols)?;
         self.files.push(name.to_string());
         Ok(())
     }
@@ -235,51 +300,32 @@ fn root(psd: &Psd, scale: f64) -> Vec<f64> {
     psd.root().into_iter().map(|v| v * scale).collect()
 }
 
-/// Analyse a run and write the report files into `out`.
-pub fn write(
-    scn: &Scenario,
-    run: &RunOutcome,
+/// Analyse a run: write the figures with their data as CSV and `summary.json` into `out`
+/// with `write`, and return the summary. `report.md` is [`markdown`] of it, with whatever
+/// sections the caller appends.
+pub fn analyse<L: Clone + Serialize>(
+    scn: &Setup<'_>,
+    run: &Run<'_, L>,
     out: &Path,
     mode: &'static str,
-) -> anyhow::Result<Summary> {
-    let summary = analyse(scn, run, out, mode)?;
-    let mut md = markdown(&summary);
-    if let Some(link) = &run.link {
-        md.push_str(&crate::link::link_section(link));
-    }
-    let title = match run.timing.clock {
-        dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
-        dfac_executive::ClockKind::Monotonic => "wall clock",
-    };
-    let who = if run.link.is_some() { "plant " } else { "" };
-    let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
-    md.push_str(&dfac_executive::markdown::timing_section(&run.timing));
-    crate::results::write(&out.join("report.md"), md).context("writing report.md")?;
-    Ok(summary)
-}
-
-fn analyse(
-    scn: &Scenario,
-    run: &RunOutcome,
-    out: &Path,
-    mode: &'static str,
-) -> anyhow::Result<Summary> {
+    write: WriteFile,
+) -> anyhow::Result<Summary<L>> {
     // A run shorter than twice the transient keeps its second half.
-    let transient_s = scn.report.transient_s.min(0.5 * run.sim_time_s);
+    let transient_s = scn.config.transient_s.min(0.5 * run.sim_time_s);
     let skip = ((transient_s / dfac_ipc::FRAME_PERIOD_S).round() as usize)
         .min(run.columns.drag_along.len());
     let samples = run.columns.drag_along.len() - skip;
-    let nperseg = scn.report.welch_nperseg.min(pow2_floor(samples));
+    let nperseg = scn.config.welch_nperseg.min(pow2_floor(samples));
     anyhow::ensure!(
         nperseg >= 16,
         "run too short for spectra: {samples} samples after the {transient_s} s transient (need at least 16)"
     );
-    let overlap = |n: usize| ((n as f64 * scn.report.welch_overlap).round() as usize).min(n - 1);
+    let overlap = |n: usize| ((n as f64 * scn.config.welch_overlap).round() as usize).min(n - 1);
     let noverlap = overlap(nperseg);
     let cfg = WelchConfig::new(FS, nperseg, noverlap);
     let mut welch = Welch::new(cfg).context("Welch configuration")?;
     // F0: segments of at least two orbits for the PSD cells, and the whole span for the RMS.
-    let nperseg_f0 = scn.report.f0_welch_nperseg.min(pow2_floor(samples));
+    let nperseg_f0 = scn.config.f0_welch_nperseg.min(pow2_floor(samples));
     let cfg_f0 = WelchConfig::new(FS, nperseg_f0, overlap(nperseg_f0));
     let mut welch_f0 = Welch::new(cfg_f0).context("F0 Welch configuration")?;
     let mut lowpass = LowPassRms::new(FS, samples).context("F0 RMS")?;
@@ -288,6 +334,7 @@ fn analyse(
     let c = &run.columns;
     let mut figs = Figures {
         out,
+        write,
         files: vec!["scenario.toml".into()],
     };
     if out.join("telemetry.csv").exists() {
@@ -420,10 +467,10 @@ fn analyse(
     figs.files.push("timing.json".into());
     figs.files.push("summary.json".into());
     let summary = Summary {
-        tool: format!("dfac {}", env!("CARGO_PKG_VERSION")),
+        tool: scn.tool.to_string(),
         mode,
-        scenario: scn.run.name.clone(),
-        seed: scn.run.seed,
+        scenario: scn.name.to_string(),
+        seed: scn.seed,
         solar: scn.plant.atmosphere.activity_name(),
         activity: scn.plant.atmosphere.activity(),
         frames: run.frames,
@@ -431,8 +478,8 @@ fn analyse(
         wall_time_s: run.wall_time_s,
         real_time_factor: run.sim_time_s / run.wall_time_s.max(1e-9),
         ita_open_loop_thrust_n: run.ita_thrust_n,
-        command_hash: run.command_hash.clone(),
-        telemetry_hash: run.telemetry_hash.clone(),
+        command_hash: run.command_hash.to_string(),
+        telemetry_hash: run.telemetry_hash.to_string(),
         welch: WelchUsed {
             fs_hz: FS,
             nperseg,
@@ -470,31 +517,26 @@ fn analyse(
         table1_failures: failures,
         table1: table,
         dfac_counters: run.counters,
-        envelope: envelope::Envelope::new(scn, run).context("evaluating the ITA envelope")?,
+        envelope: envelope::Envelope::new(scn.plant, run.columns, run.counters, run.frames)
+            .context("evaluating the ITA envelope")?,
         acquisition: (mode != "open_loop").then(|| start_up(scn, run)),
-        pil_link: run.link.clone(),
+        pil_link: run.link.cloned(),
         files: figs.files,
     };
-    crate::results::write(
+    write(
         &out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)? + "\n",
+        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
     )
     .context("writing summary.json")?;
-    crate::results::write(
-        &out.join("timing.json"),
-        serde_json::to_string_pretty(&run.timing)? + "\n",
-    )
-    .context("writing timing.json")?;
     Ok(summary)
 }
 
 /// The start-up figures: the acquisition's length from the DFAC's counter (or, for a PIL
 /// plant that has none, the scenario's handover time).
-fn start_up(scn: &Scenario, run: &RunOutcome) -> acquisition::AcquisitionStats {
-    let a = &scn.dfac.acquisition;
+fn start_up<L>(scn: &Setup<'_>, run: &Run<'_, L>) -> acquisition::AcquisitionStats {
     let acquisition_s = match &run.counters {
         Some(c) => (c.acquisition > 0).then(|| f64::from(c.acquisition) * dfac_ipc::FRAME_PERIOD_S),
-        None => a.enabled.then_some(a.handover_s),
+        None => scn.handover_s,
     };
     let c = &run.columns;
     acquisition::analyse(
@@ -502,12 +544,12 @@ fn start_up(scn: &Scenario, run: &RunOutcome) -> acquisition::AcquisitionStats {
         &c.delta_omega,
         dfac_ipc::FRAME_PERIOD_S,
         acquisition_s,
-        scn.report.transient_s,
+        scn.config.transient_s,
     )
 }
 
 /// `report.md`: the run, the drag, TABLE 1 and the figures.
-pub fn markdown(s: &Summary) -> String {
+pub fn markdown<L>(s: &Summary<L>) -> String {
     let mut m = String::new();
     let _ = writeln!(m, "# DFAC run report: {}\n", s.scenario);
     let _ = writeln!(
@@ -631,7 +673,7 @@ pub fn markdown(s: &Summary) -> String {
 }
 
 /// One screen for the terminal: per variable and band the worst axis margin, and F0 RMS.
-pub fn terminal_table(s: &Summary) -> String {
+pub fn terminal_table<L>(s: &Summary<L>) -> String {
     let mut m = String::new();
     let _ = writeln!(
         m,

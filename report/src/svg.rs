@@ -26,6 +26,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::WriteFile;
+
 /// Width of the SVG canvas in pixels.
 pub const WIDTH: f64 = 800.0;
 /// Height of the SVG canvas in pixels.
@@ -171,15 +173,15 @@ impl Plot {
         self.series.push(series);
     }
 
-    /// Writes [`to_svg`](Self::to_svg) and a final newline to `path`.
+    /// Writes [`to_svg`](Self::to_svg) and a final newline to `path` with `write`.
     ///
     /// # Errors
     ///
     /// Any I/O error from writing the file.
-    pub fn save(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
+    pub fn save(&self, path: impl AsRef<Path>, write: WriteFile) -> std::io::Result<()> {
         let mut text = self.to_svg();
         text.push('\n');
-        crate::results::write(path.as_ref(), text)
+        write(path.as_ref(), text.as_bytes())
     }
 
     /// Renders the plot as a standalone SVG document, starting with `<svg`
@@ -886,7 +888,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("svg-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("plot.svg");
-        psd_plot().save(&file).unwrap();
+        psd_plot().save(&file, |p, b| std::fs::write(p, b)).unwrap();
         assert_eq!(std::fs::read_to_string(&file).unwrap(), format!("{a}\n"));
         std::fs::remove_dir_all(&dir).unwrap();
     }

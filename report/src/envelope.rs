@@ -8,9 +8,10 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use dfac_sim::envelope::{ita_envelope, ItaEnvelope, MARGIN};
+use dfac_sim::PlantConfig;
+use dfac_tasks::dfac::Counters;
 
-use crate::runner::RunOutcome;
-use crate::scenario::Scenario;
+use crate::Columns;
 
 /// The envelope as the report states it.
 #[derive(Clone, Debug, Serialize)]
@@ -32,10 +33,15 @@ pub struct Envelope {
 }
 
 impl Envelope {
-    /// Evaluate the envelope of `scn` and the run's own drag and altitude.
-    pub fn new(scn: &Scenario, run: &RunOutcome) -> anyhow::Result<Self> {
-        let model = ita_envelope(&scn.plant)?;
-        let c = &run.columns;
+    /// Evaluate the envelope of `plant` and the run's own drag and altitude (`frames` frames;
+    /// the DFAC's `counters` when it ran in this process).
+    pub fn new(
+        plant: &PlantConfig,
+        c: &Columns,
+        counters: Option<Counters>,
+        frames: u64,
+    ) -> anyhow::Result<Self> {
+        let model = ita_envelope(plant)?;
         let n = c.drag_along.len().max(1) as f64;
         let ita_max = model.ita_range_n[1];
         let run_peak = c.drag_along.iter().copied().fold(0.0, f64::max);
@@ -51,9 +57,8 @@ impl Envelope {
             margin: MARGIN,
             run_peak_drag_n: run_peak,
             drag_above_ita_max_share: above,
-            demand_above_ita_max_share: run
-                .counters
-                .map(|k| k.ita_above_range as f64 / run.frames.max(1) as f64),
+            demand_above_ita_max_share: counters
+                .map(|k| k.ita_above_range as f64 / frames.max(1) as f64),
             altitude_km: alt_km,
         })
     }

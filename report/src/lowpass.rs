@@ -155,7 +155,7 @@ pub fn lowpass_rms(x: &[f64], fs: f64, f_hi: f64) -> Result<f64, PsdError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::psd::{welch, WelchConfig};
+    use crate::psd::{welch, WelchConfig};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
     use std::f64::consts::PI;

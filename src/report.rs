@@ -1,0 +1,75 @@
+//! The run report, as the tool writes it: [`dfac_report`] analyses the run and writes its
+//! figures and `summary.json`; this glue builds that crate's inputs from a [`Scenario`] and a
+//! [`RunOutcome`], creates every file through [`crate::results`], and writes `report.md` with
+//! the PIL link's section ([`crate::link`]) and the executive's timing section appended, and
+//! `timing.json`. The crate cannot do this part: it would need this package.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+
+pub use dfac_report::{
+    acquisition, envelope, lowpass, markdown, psd, svg, table1, terminal_table, DragStats,
+    F0RmsUsed, WelchUsed,
+};
+
+use crate::link::PlantLink;
+use crate::runner::RunOutcome;
+use crate::scenario::Scenario;
+
+/// `summary.json`, with the plant's view of a PIL link.
+pub type Summary = dfac_report::Summary<PlantLink>;
+
+/// Creates a result file as every writer of the tool does ([`crate::results::write`]).
+pub fn write_file(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    crate::results::write(path, bytes)
+}
+
+/// Analyse a run and write the report files into `out`.
+pub fn write(
+    scn: &Scenario,
+    run: &RunOutcome,
+    out: &Path,
+    mode: &'static str,
+) -> anyhow::Result<Summary> {
+    let a = &scn.dfac.acquisition;
+    let setup = dfac_report::Setup {
+        tool: concat!("dfac ", env!("CARGO_PKG_VERSION")),
+        name: &scn.run.name,
+        seed: scn.run.seed,
+        config: &scn.report,
+        plant: &scn.plant,
+        handover_s: a.enabled.then_some(a.handover_s),
+    };
+    let input = dfac_report::Run {
+        frames: run.frames,
+        sim_time_s: run.sim_time_s,
+        wall_time_s: run.wall_time_s,
+        ita_thrust_n: run.ita_thrust_n,
+        command_hash: &run.command_hash,
+        telemetry_hash: &run.telemetry_hash,
+        columns: &run.columns,
+        counters: run.counters,
+        link: run.link.as_ref(),
+    };
+    let summary = dfac_report::analyse(&setup, &input, out, mode, write_file)?;
+    write_file(
+        &out.join("timing.json"),
+        (serde_json::to_string_pretty(&run.timing)? + "\n").as_bytes(),
+    )
+    .context("writing timing.json")?;
+    let mut md = markdown(&summary);
+    if let Some(link) = &run.link {
+        md.push_str(&crate::link::link_section(link));
+    }
+    let title = match run.timing.clock {
+        dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
+        dfac_executive::ClockKind::Monotonic => "wall clock",
+    };
+    let who = if run.link.is_some() { "plant " } else { "" };
+    let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
+    md.push_str(&dfac_executive::markdown::timing_section(&run.timing));
+    write_file(&out.join("report.md"), md.as_bytes()).context("writing report.md")?;
+    Ok(summary)
+}
