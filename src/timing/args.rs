@@ -1,0 +1,91 @@
+//! The command line of `dfac timing`: the arguments, their validation and the default folder.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::bail;
+use serde::Serialize;
+
+/// Which task set the executive runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskSet {
+    /// The DFAC flight software on a recorded sensor stream, with health and telemetry tasks.
+    Dfac,
+    /// Six CPU-burning tasks at periods 1, 1, 2, 2, 4, 4 frames.
+    Synthetic,
+}
+
+/// `dfac timing` arguments.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TimingArgs {
+    /// Frames (releases) to run.
+    #[arg(long, value_name = "N", default_value_t = 600)]
+    pub frames: u64,
+    /// Base frame period, ms (100 is the flight frame; 1 for jitter studies).
+    #[arg(long, value_name = "MS", default_value_t = 100.0)]
+    pub period_ms: f64,
+    /// Run the executive thread at SCHED_FIFO with this priority (1..=99).
+    #[arg(long, value_name = "P")]
+    pub priority: Option<i32>,
+    /// Pin the executive thread to this CPU.
+    #[arg(long, value_name = "C")]
+    pub cpu: Option<usize>,
+    /// Lock all memory (mlockall current and future).
+    #[arg(long)]
+    pub mlock: bool,
+    /// Hold /dev/cpu_dma_latency at this many us during the run, as cyclictest does (it
+    /// writes 0 unless given --laptop): it keeps the CPUs out of deep idle states. Negative:
+    /// leave it alone.
+    #[arg(
+        long,
+        value_name = "US",
+        default_value_t = 0,
+        allow_negative_numbers = true
+    )]
+    pub cpu_dma_latency: i32,
+    /// Task set.
+    #[arg(long, value_enum, default_value_t = TaskSet::Dfac)]
+    pub tasks: TaskSet,
+    /// Results folder (default: `runs/timing-<UTC time>`).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print only the results folder.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Write the schedule of the first 200 frames as a Chrome/Perfetto trace-event JSON file
+    /// (open it in ui.perfetto.dev or chrome://tracing); `schedule.svg` beside `timing.md`
+    /// is written either way.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+    /// Inject an overrun: task TASK busy-waits MS more milliseconds on the wall clock, in
+    /// every release or only in the release of frame FRAME (repeatable, at most four).
+    #[arg(long, value_name = "TASK:MS[@FRAME]", value_parser = crate::flight::parse_overrun)]
+    pub overrun: Vec<crate::flight::Overrun>,
+    /// Run the LET tasks inline after the 10 Hz chain (the cyclic mode, as on a target
+    /// without threads) instead of on their own preemptible threads.
+    #[arg(long)]
+    pub cyclic: bool,
+}
+
+impl TimingArgs {
+    /// Refuse arguments the run cannot use (bad input, before anything runs).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.frames == 0 {
+            bail!("--frames must be >= 1");
+        }
+        if !(self.period_ms.is_finite() && self.period_ms >= 0.01 && self.period_ms <= 60_000.0) {
+            bail!("--period-ms = {}: must be in [0.01, 60000]", self.period_ms);
+        }
+        if let Some(p) = self.priority {
+            if !(1..=99).contains(&p) {
+                bail!("--priority = {p}: must be in [1, 99]");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `runs/timing-<UTC yyyymmddThhmmss>`.
+pub fn default_out_dir() -> PathBuf {
+    Path::new("runs").join(format!("timing-{}", crate::results::utc_stamp()))
+}

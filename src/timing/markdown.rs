@@ -1,0 +1,177 @@
+//! `timing.md` and the terminal summary.
+
+use std::fmt::Write as _;
+
+use dfac_executive::rt::RtReport;
+
+use super::TimingFile;
+use dfac_executive::markdown::{outcome, timing_section, us};
+
+pub(super) fn markdown(f: &TimingFile) -> String {
+    let mut s = String::new();
+    let m = &f.machine;
+    let _ = writeln!(s, "# dfac timing\n");
+    let _ = writeln!(s, "`{}`\n", f.command);
+    let _ = writeln!(
+        s,
+        "Machine: {} CPU(s), {}, kernel {} ({}). Task set `{:?}`, {} frames at {} ms, {:.1} s wall.\n",
+        m.nproc,
+        m.cpu_model,
+        m.kernel,
+        m.preempt,
+        f.args.tasks,
+        f.args.frames,
+        f.args.period_ms,
+        f.wall_s
+    );
+    let e = &f.release_latency_exact;
+    let _ = writeln!(
+        s,
+        "Release latency, exact over {} scheduled releases (us): min {}, p50 {}, p99 {}, p99.9 \
+         {}, max {}, mean {:.2}. Histogram: `release_latency.svg` / `.csv`. The schedule \
+         of the first 20 frames: `schedule.svg` (one lane per rate group; `--trace FILE` writes \
+         the first 200 for ui.perfetto.dev).\n\n\
+         Every scheduled release is one sample: {} frames ran (actual start - scheduled \
+         release) and {} releases were skipped by the overrun policy, each counted at its \
+         lateness, the end of the overrunning frame (its release + response) minus the skipped \
+         release's scheduled time. The executive's release-latency row below counts the frames \
+         that ran only.\n",
+        e.count,
+        us(e.min_ns),
+        us(e.p50_ns),
+        us(e.p99_ns),
+        us(e.p999_ns),
+        us(e.max_ns),
+        e.mean_ns / 1e3,
+        (e.count as u64).saturating_sub(e.skipped_counted),
+        e.skipped_counted
+    );
+    let _ = writeln!(
+        s,
+        "/dev/cpu_dma_latency {} us: {}.\n",
+        f.args.cpu_dma_latency,
+        outcome(&f.cpu_dma_latency)
+    );
+    if let Some(r) = &f.replay {
+        let _ = writeln!(
+            s,
+            "DFAC replay: {} recorded frames (lockstep plant + DFAC, {:.2} s); {} commands \
+             compared, {}; health task: {} bad commands, DFAC health flags seen {:#x}.\n",
+            r.recorded_frames,
+            r.recording_s,
+            r.compared,
+            if r.identical {
+                "all bit-identical to the recording".to_string()
+            } else {
+                format!(
+                    "first difference at frame {}",
+                    r.first_mismatch.unwrap_or(0)
+                )
+            },
+            r.health_bad_commands,
+            r.health_flags_seen
+        );
+        let t = &f.telemetry;
+        let _ = writeln!(
+            s,
+            "Telemetry: {} records sent, {} dropped (queue full), {} logged.\n",
+            t.records_sent, t.records_dropped, t.records_logged
+        );
+    }
+    if let Some(c) = &f.calibration {
+        let _ = writeln!(
+            s,
+            "Synthetic burn calibrated at {:.3} ns per iteration.\n",
+            c.ns_per_iteration
+        );
+    }
+    s.push_str(&timing_section(&f.report));
+    s
+}
+
+pub(super) fn summary(f: &TimingFile, rt: &RtReport) -> String {
+    let r = &f.report;
+    let c = &r.counters;
+    let mut s = String::new();
+    let _ =
+        writeln!(
+        s,
+        "dfac timing: {:?} tasks, {} frames at {} ms in {:.1} s wall ({} CPU(s), {}, kernel {})",
+        f.args.tasks, c.frames, f.args.period_ms, f.wall_s, f.machine.nproc, f.machine.cpu_model,
+        f.machine.kernel
+    );
+    let _ = writeln!(
+        s,
+        "  rt: SCHED_FIFO {}, mlockall {}, affinity {}, cpu_dma_latency {}",
+        outcome(&rt.fifo),
+        outcome(&rt.mlockall),
+        outcome(&rt.affinity),
+        outcome(&f.cpu_dma_latency)
+    );
+    let e = &f.release_latency_exact;
+    let _ = writeln!(
+        s,
+        "  release latency us: min {} p50 {} p99 {} p99.9 {} max {}",
+        us(e.min_ns),
+        us(e.p50_ns),
+        us(e.p99_ns),
+        us(e.p999_ns),
+        us(e.max_ns)
+    );
+    let _ = writeln!(
+        s,
+        "  response time us: p50 {} p99 {} max {}",
+        us(r.response.p50_ns),
+        us(r.response.p99_ns),
+        us(r.response.max_ns)
+    );
+    let _ = writeln!(
+        s,
+        "  overruns {} skipped {} late {} budget violations {}",
+        c.overruns, c.skipped, c.late, c.budget_violations
+    );
+    for t in &r.tasks {
+        let d = &t.exec_wall;
+        let p9 = t
+            .pwcet
+            .as_ref()
+            .and_then(|p| p.points.last())
+            .map_or("-".into(), |p| format!("{:.2}", p.ns / 1e3));
+        let _ = writeln!(
+            s,
+            "  {:<10} T={:<3} n={:<7} exec us p50 {} p99 {} max {}  pWCET(1e-9) {}",
+            t.name,
+            t.period_frames,
+            t.releases,
+            us(d.p50_ns),
+            us(d.p99_ns),
+            us(d.max_ns),
+            p9
+        );
+    }
+    let a = &r.rta_measured;
+    let _ = writeln!(
+        s,
+        "  RTA (measured max): U {:.4} (Liu-Layland {:.4}), {}",
+        a.utilisation,
+        a.liu_layland_bound,
+        if a.schedulable {
+            "schedulable"
+        } else {
+            "NOT schedulable"
+        }
+    );
+    if let Some(r) = &f.replay {
+        let _ = writeln!(
+            s,
+            "  DFAC replay: {} commands compared, {}",
+            r.compared,
+            if r.identical {
+                "bit-identical to lockstep"
+            } else {
+                "DIFFERENT from lockstep"
+            }
+        );
+    }
+    s
+}
