@@ -1,0 +1,117 @@
+use super::common::temp_dir;
+use dfac::replay::{read, replay, Recorder, RECORD};
+use dfac::scenario::Scenario;
+use std::process::Command;
+
+#[test]
+fn pil_log_replays_bit_identically_and_defects_name_their_offset() {
+    let dir = temp_dir("replay");
+    let o = Command::new(env!("CARGO_BIN_EXE_dfac"))
+        .args(["pil", "--duration", "120", "--quiet", "--out"])
+        .arg(dir.join("r"))
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    ); // short: transient only
+    let log = dir.join("r").join("sensors.log");
+    let r = replay(&log).unwrap();
+    assert_eq!(r.frames, 1200);
+    assert!(r.first_difference.is_none() && r.defect.is_none(), "{r:?}");
+
+    let bytes = std::fs::read(&log).unwrap();
+    // 1200 records and the end record.
+    let header = bytes.len() - 1201 * RECORD;
+    // One flipped bit in record 600: the 600 records before it still replay.
+    let mut bad = bytes.clone();
+    bad[header + 600 * RECORD + 17] ^= 0x10;
+    std::fs::write(dir.join("bad.log"), &bad).unwrap();
+    let r = replay(&dir.join("bad.log")).unwrap();
+    assert_eq!(r.frames, 600);
+    let (off, what) = r.defect.unwrap();
+    assert_eq!(off, header + 600 * RECORD);
+    assert!(
+        what.contains("record 600") && what.contains("checksum"),
+        "{what}"
+    );
+    // Truncated in the middle of the end record, exactly at a record boundary (no end
+    // record), and header-only: each a defect at its offset, the records before compared.
+    for (cut, frames) in [
+        (bytes.len() - 100, 1200),
+        (header + 1200 * RECORD, 1200),
+        (header + 700 * RECORD, 700),
+        (header, 0),
+    ] {
+        std::fs::write(dir.join("trunc.log"), &bytes[..cut]).unwrap();
+        let r = replay(&dir.join("trunc.log")).unwrap();
+        assert_eq!(r.frames, frames, "cut at {cut}");
+        let (off, what) = r.defect.unwrap();
+        assert_eq!(off, header + frames * RECORD, "cut at {cut}");
+        assert!(what.contains("truncated"), "{what}");
+        let o = Command::new(env!("CARGO_BIN_EXE_dfac"))
+            .arg("replay")
+            .arg(dir.join("trunc.log"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "cut at {cut}");
+    }
+    // Bytes after the end record.
+    let mut long = bytes.clone();
+    long.extend_from_slice(&bytes[header..header + RECORD]);
+    std::fs::write(dir.join("long.log"), &long).unwrap();
+    let (off, what) = replay(&dir.join("long.log")).unwrap().defect.unwrap();
+    assert_eq!(off, bytes.len());
+    assert!(what.contains("after the end record"), "{what}");
+    // Every single-bit flip in the header is refused (the checksum covers all of it).
+    for byte in (8..header).step_by(7) {
+        let mut b = bytes.clone();
+        b[byte] ^= 1 << (byte % 8);
+        std::fs::write(dir.join("hdr.log"), &b).unwrap();
+        assert!(read(&dir.join("hdr.log")).is_err(), "flip at byte {byte}");
+    }
+    // A damaged magic is refused outright, naming the offset; so is an endless device,
+    // after its first 8 bytes.
+    std::fs::write(dir.join("magic.log"), b"NOTALOG!").unwrap();
+    let e = read(&dir.join("magic.log")).err().unwrap().to_string();
+    assert!(e.contains("byte offset 0") && e.contains("magic"), "{e}");
+    let e = read(std::path::Path::new("/dev/zero"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("magic"), "{e}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_different_command_is_reported_at_its_frame() {
+    // A log whose command 37 differs from what this DFAC computes, as a log recorded with
+    // another flight build would.
+    let dir = temp_dir("replay-diff");
+    let scn = Scenario::default_scenario();
+    let mut plant = dfac_sim::Plant::new(&scn.plant, 1).unwrap();
+    let path = dir.join("diff.log");
+    let mut rec = Recorder::create(&path, &scn.to_toml()).unwrap();
+    let (mut s, _) = plant.initial();
+    dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+        for i in 0..50u64 {
+            let mut c = step(&s);
+            let next = plant.step(&c).0;
+            if i == 37 {
+                c.mta_thrust[3] += 1e-12;
+            }
+            rec.record(&s, &c).unwrap();
+            s = next;
+        }
+    })
+    .unwrap();
+    rec.finish().unwrap();
+    let r = replay(&path).unwrap();
+    assert_eq!(r.frames, 50);
+    let (frame, what) = r.first_difference.unwrap();
+    assert_eq!(frame, 37);
+    assert!(what.contains("mta_thrust[3]"), "{what}");
+    std::fs::remove_dir_all(dir).ok();
+}
