@@ -1,5 +1,6 @@
 //! Telemetry of a run: a CSV file for people and tools, the columns the report needs kept in
-//! memory, and SHA-256 hashes of the frame streams for regression (determinism).
+//! memory ([`dfac_report::Columns`]), and SHA-256 hashes of the frame streams for regression
+//! (determinism).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
