@@ -1,8 +1,11 @@
 //! The `dfac` command: parse the CLI, load the scenario, run, report, map errors to exit codes.
 //!
-//! Exit codes: 0 success; 1 the run completed but a required TABLE 1 cell failed (closed loop);
-//! 2 bad input (scenario, flags); 3 a run-time failure (I/O, model); 4 a PIL peer failure
-//! (the other process died, refused the connection or broke the lockstep).
+//! Exit codes (`dfac::exit`): 0 success; 1 the run completed but a required TABLE 1 cell failed
+//! (closed loop); 2 bad input (scenario, flags); 3 a run-time failure (I/O, model); 4 a PIL peer
+//! failure (the other process died, refused the connection or broke the lockstep); 128 + n
+//! stopped by signal n. A call site gives the default; the kind of the root cause decides.
+
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
