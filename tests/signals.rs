@@ -254,3 +254,34 @@ fn when_one_pil_child_dies_the_other_is_told_at_once() {
     assert!(!err.contains("still running"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A tmpfs of `size` at a fresh folder (root only); None where mounting is not allowed.
+fn small_disk(name: &str, size: &str) -> Option<PathBuf> {
+    let d = temp_dir(name);
+    let ok = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(&d)
+        .status()
+        .is_ok_and(|s| s.success());
+    ok.then_some(d)
+}
+
+#[test]
+fn a_full_disk_in_a_pil_child_is_exit_3_not_a_peer_failure() {
+    let Some(disk) = small_disk("full", "2m") else {
+        eprintln!(
+            "SKIPPED: cannot mount a tmpfs here (needs root): the full-disk case is untested"
+        );
+        return;
+    };
+    // 2 MB fills within a few thousand frames of a 1 h run (telemetry, sensors.log).
+    let child = dfac(&["pil", "--duration", "3600", "--out", "p", "-q"], &disk);
+    let (status, err) = finish(child, Duration::from_secs(120));
+    let _ = Command::new("umount").arg(&disk).status();
+    let _ = std::fs::remove_dir_all(&disk);
+    // Whichever child met the full disk first decides, and it is an I/O failure (3), not a
+    // link failure (4); the other was stopped (143) or met the full disk too (3).
+    assert_eq!(status.code(), Some(3), "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(!err.contains("exit 4"), "{err}");
+}

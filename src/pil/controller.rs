@@ -100,7 +100,10 @@ pub fn lockstep_controller(
     record: Option<&Path>,
 ) -> anyhow::Result<ControllerOutcome> {
     let mut recorder = match record {
-        Some(p) => Some(crate::replay::Recorder::create(p, &scn.to_toml())?),
+        Some(p) => Some(
+            crate::replay::Recorder::create(p, &scn.to_toml())
+                .with_context(|| format!("creating the log {}", p.display()))?,
+        ),
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
@@ -149,7 +152,8 @@ pub fn lockstep_controller(
         side.send(&c)
             .with_context(|| format!("sending command frame {i}"))?;
         if let Some(r) = recorder.as_mut() {
-            r.record(&s, &c)?;
+            r.record(&s, &c)
+                .with_context(|| format!("recording frame {i} in the log"))?;
         }
     }
     let timing = exec.report(50);
@@ -171,7 +175,7 @@ pub fn lockstep_controller(
                 },
                 command: safe,
             })?;
-            r.finish()?;
+            r.finish().context("finishing the log")?;
         }
         let e = match dfac_ipc::process::check() {
             // Stopped together with its plant: the stop is the reason.
@@ -185,7 +189,7 @@ pub fn lockstep_controller(
     }
     if let Some(r) = recorder {
         // Stopped: the frames answered so far stay a complete, replayable log.
-        r.finish()?;
+        r.finish().context("finishing the log")?;
     }
     if let Some(e) = stopped {
         return Err(e);
@@ -212,7 +216,10 @@ pub fn controller(
 ) -> anyhow::Result<ControllerOutcome> {
     wc.check()?;
     let mut recorder = match record {
-        Some(p) => Some(BackgroundRecorder::create(p, &scn.to_toml())?),
+        Some(p) => Some(
+            BackgroundRecorder::create(p, &scn.to_toml())
+                .with_context(|| format!("creating the log {}", p.display()))?,
+        ),
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
@@ -383,7 +390,7 @@ pub fn controller(
     rt::reset_policy();
     drop(watch);
     if let Some(r) = recorder {
-        link.records_dropped = r.finish()?;
+        link.records_dropped = r.finish().context("finishing the log")?;
     }
     if let Some(e) = error {
         return Err(e);
