@@ -28,10 +28,17 @@
 //! wall-clock side, which never waits, runs that check on a [`PeerWatch`] thread instead, so
 //! its real-time thread does no file-system I/O.
 //! iceoryx2 ports are not `Send`: a [`Side`] lives on the thread that created it.
+//!
+//! Each run has its own iceoryx2 root folder and shared-memory prefix, private to the user
+//! (see `root.rs` and README "Trust model"): other local users can neither reach nor
+//! disturb a run, and nothing is shared with iceoryx2's default locations. Every iceoryx2
+//! call that can wait is bounded ([`TransportError::Stalled`]), and the last process of a run
+//! to drop its side removes the run's folder and shared memory.
 
 use core::fmt::Debug;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
@@ -46,6 +53,9 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::port_factory::PortFactory as _;
 
 use crate::{CommandFrame, SensorFrame, Stamp, TruthFrame};
+
+mod root;
+use root::{bounded, RunRoot};
 
 type Srv = ipc::Service;
 
@@ -138,6 +148,38 @@ pub enum TransportError {
         /// iceoryx2's reason.
         reason: String,
     },
+    /// A file or folder of the run's iceoryx2 root or shared memory is not what this user
+    /// made (wrong owner or mode, a symlink, a planted file): the run refuses to use it.
+    #[error("refusing {path:?}: it {problem} (see README, Trust model)")]
+    Untrusted {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A file-system operation on the run's iceoryx2 root failed.
+    #[error("{op} {path:?}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The operation.
+        op: &'static str,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An iceoryx2 open or creation waited past its time-out.
+    #[error("run {run:?}: {what}: gave up after {after:?} waiting for {waited_for}")]
+    Stalled {
+        /// The run id.
+        run: String,
+        /// The node, service or port (with its name).
+        what: String,
+        /// What it waited for.
+        waited_for: String,
+        /// How long.
+        after: Duration,
+    },
 }
 
 /// How a receiving side waits.
@@ -203,12 +245,6 @@ pub enum Role {
     Controller,
 }
 
-fn config() -> &'static Config {
-    // Explicit defaults: no search for an iceoryx2.toml; every process sees the same values.
-    static C: OnceLock<Config> = OnceLock::new();
-    C.get_or_init(Config::default)
-}
-
 fn setup<'a>(what: &'static str, name: &'a str) -> impl FnOnce(String) -> TransportError + 'a {
     move |reason| TransportError::Setup {
         what,
@@ -236,16 +272,68 @@ fn take<T: Debug + ZeroCopySend + Copy + 'static>(
     }
 }
 
-fn create_node(name: &str) -> Result<Node<Srv>, TransportError> {
+/// Run one iceoryx2 setup call (`what` named `name`, e.g. a service) of run `root` under the
+/// watchdog: an error that came after iceoryx2's creation time-out is reported as
+/// [`TransportError::Stalled`] (iceoryx2 waited for another process that did not finish
+/// creating the resource), any other as [`TransportError::Setup`].
+fn guarded<T, E: Debug>(
+    root: &RunRoot,
+    what: &'static str,
+    name: &str,
+    f: impl FnOnce() -> Result<T, E>,
+) -> Result<T, TransportError> {
+    let start = Instant::now();
+    let (r, _) = bounded(root, &format!("{what} {name:?}"), || None::<()>, f);
+    r.map_err(|e| {
+        let after = start.elapsed();
+        if after >= root::CREATION_TIMEOUT {
+            TransportError::Stalled {
+                run: root.run().to_string(),
+                what: format!("{what} {name:?}"),
+                waited_for: format!("its creator to finish it (iceoryx2: {e:?})"),
+                after,
+            }
+        } else {
+            setup(what, name)(format!("{e:?}"))
+        }
+    })
+}
+
+fn create_node(root: &RunRoot, name: &str) -> Result<Node<Srv>, TransportError> {
     let node_name = NodeName::new(name).map_err(|e| TransportError::Name {
         name: name.to_string(),
         reason: format!("{e:?}"),
     })?;
-    NodeBuilder::new()
-        .config(config())
-        .name(&node_name)
-        .create::<Srv>()
-        .map_err(|e| setup("node", name)(format!("{e:?}")))
+    // Nothing planted under the run's prefix before iceoryx2 opens anything.
+    root.harden()?;
+    let (node, unstuck) = bounded(
+        root,
+        &format!("creating node {name:?}"),
+        || root.unstick(),
+        || {
+            NodeBuilder::new()
+                .config(root.config())
+                .name(&node_name)
+                // The process's owner handles SIGINT/SIGTERM, not iceoryx2.
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<Srv>()
+        },
+    );
+    let node = node.map_err(|e| setup("node", name)(format!("{e:?}")))?;
+    if let Some(path) = unstuck {
+        return Err(TransportError::Stalled {
+            run: root.run().to_string(),
+            what: format!("node {name:?}"),
+            waited_for: format!(
+                "iceoryx2's node counter {}, which had been emptied (removed it)",
+                path.display()
+            ),
+            after: root::CALL_BOUND,
+        });
+    }
+    // iceoryx2 makes the node counter world-writable: make it this user's only.
+    root.harden()?;
+    Ok(node)
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
@@ -273,6 +361,9 @@ where
     peer: String,
     /// The plant's live telemetry (None at the controller).
     telemetry: Option<Telemetry>,
+    /// The run's iceoryx2 root, held until the ports and node above are dropped (fields drop
+    /// in order), then removed if no other process of the run holds it.
+    root: RunRoot,
 }
 
 /// The telemetry service `dfac/<run>/telemetry`: the plant publishes every frame's truth for
@@ -292,21 +383,24 @@ pub const TELEMETRY_BUFFER: usize = 64;
 pub const MAX_MONITORS: usize = 8;
 
 fn telemetry_service(
+    root: &RunRoot,
     node: &Node<Srv>,
     name: &str,
 ) -> Result<PortFactory<Srv, TruthFrame, Stamp>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<TruthFrame>()
-        .user_header::<Stamp>()
-        .history_size(TELEMETRY_HISTORY)
-        .subscriber_max_buffer_size(TELEMETRY_BUFFER)
-        .enable_safe_overflow(true)
-        .subscriber_max_borrowed_samples(1)
-        .max_publishers(1)
-        .max_subscribers(MAX_MONITORS)
-        .max_nodes(MAX_MONITORS + 1)
-        .open_or_create()
-        .map_err(|e| setup("service", name)(format!("{e:?}")))
+    let sn = service_name(name)?;
+    guarded(root, "service", name, || {
+        node.service_builder(&sn)
+            .publish_subscribe::<TruthFrame>()
+            .user_header::<Stamp>()
+            .history_size(TELEMETRY_HISTORY)
+            .subscriber_max_buffer_size(TELEMETRY_BUFFER)
+            .enable_safe_overflow(true)
+            .subscriber_max_borrowed_samples(1)
+            .max_publishers(1)
+            .max_subscribers(MAX_MONITORS)
+            .max_nodes(MAX_MONITORS + 1)
+            .open_or_create()
+    })
 }
 
 /// A monitor of run `run`'s telemetry (any process, any number up to [`MAX_MONITORS`]).
@@ -316,25 +410,31 @@ pub struct Monitor {
     subscriber: Subscriber<Srv, TruthFrame, Stamp>,
     name: String,
     plant: String,
+    /// Dropped last (see [`Side`]).
+    root: RunRoot,
 }
 
 impl Monitor {
     /// Attach to run `run` as monitor `me` (a name unique among the run's monitors).
     pub fn open(run: &str, me: &str) -> Result<Self, TransportError> {
-        let node = create_node(&format!("dfac/{run}/monitor-{me}"))?;
+        let root = RunRoot::open(run)?;
+        let node = create_node(&root, &format!("dfac/{run}/monitor-{me}"))?;
         let name = format!("dfac/{run}/telemetry");
-        let service = telemetry_service(&node, &name)?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(TELEMETRY_BUFFER)
-            .create()
-            .map_err(|e| setup("subscriber", &name)(format!("{e:?}")))?;
+        let service = telemetry_service(&root, &node, &name)?;
+        let subscriber = guarded(&root, "subscriber", &name, || {
+            service
+                .subscriber_builder()
+                .buffer_size(TELEMETRY_BUFFER)
+                .create()
+        })?;
+        root.harden()?;
         Ok(Self {
             node,
             service,
             subscriber,
             name,
             plant: format!("dfac/{run}/plant"),
+            root,
         })
     }
 
@@ -345,7 +445,7 @@ impl Monitor {
 
     /// What the node registry says of the plant.
     pub fn plant_state(&self) -> PeerState {
-        let st = peer_state(&self.plant);
+        let st = peer_state(self.root.config(), &self.plant);
         if st == PeerState::Dead {
             let _ = self.node.try_cleanup_dead_nodes();
         }
@@ -387,57 +487,54 @@ where
             Role::Plant => ("plant", "controller", "sensors", "commands"),
             Role::Controller => ("controller", "plant", "commands", "sensors"),
         };
-        let node = create_node(&format!("dfac/{run}/{me}"))?;
-        // Leftovers of crashed runs (any run: iceoryx2 cleans every dead node it can see).
+        let root = RunRoot::open(run)?;
+        let node = create_node(&root, &format!("dfac/{run}/{me}"))?;
+        // Leftovers of a crashed earlier use of this run id (the registry is this run's only).
         let _ = node.try_cleanup_dead_nodes();
         let out_name = format!("dfac/{run}/{out_dir}");
         let in_name = format!("dfac/{run}/{in_dir}");
         let overflow = link == Link::WallClock;
-        let out_service = Self::pubsub::<Out>(&node, &out_name, overflow)?;
-        let in_service = Self::pubsub::<In>(&node, &in_name, overflow)?;
-        let out_events = Self::events(&node, &out_name)?;
-        let in_events = Self::events(&node, &in_name)?;
-        let publisher = out_service
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            // Lockstep never fills a buffer of 2: if it happens the protocol is broken, so fail
-            // the send after a bounded wait rather than block or drop silently.
-            .set_backpressure_handler(|i: &BackpressureInfo| {
-                if i.elapsed_time > Duration::from_millis(100) {
-                    BackpressureAction::DiscardDataAndFail
-                } else {
-                    BackpressureAction::Retry
-                }
-            })
-            .create()
-            .map_err(|e| setup("publisher", &out_name)(format!("{e:?}")))?;
-        let subscriber = in_service
-            .subscriber_builder()
-            .buffer_size(2)
-            .create()
-            .map_err(|e| setup("subscriber", &in_name)(format!("{e:?}")))?;
-        let notifier = out_events
-            .notifier_builder()
-            .create()
-            .map_err(|e| setup("notifier", &out_name)(format!("{e:?}")))?;
-        let listener = in_events
-            .listener_builder()
-            .create()
-            .map_err(|e| setup("listener", &in_name)(format!("{e:?}")))?;
+        let out_service = Self::pubsub::<Out>(&root, &node, &out_name, overflow)?;
+        let in_service = Self::pubsub::<In>(&root, &node, &in_name, overflow)?;
+        let out_events = Self::events(&root, &node, &out_name)?;
+        let in_events = Self::events(&root, &node, &in_name)?;
+        let publisher = guarded(&root, "publisher", &out_name, || {
+            out_service
+                .publisher_builder()
+                .max_loaned_samples(1)
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                // Lockstep never fills a buffer of 2: if it happens the protocol is broken, so fail
+                // the send after a bounded wait rather than block or drop silently.
+                .set_backpressure_handler(|i: &BackpressureInfo| {
+                    if i.elapsed_time > Duration::from_millis(100) {
+                        BackpressureAction::DiscardDataAndFail
+                    } else {
+                        BackpressureAction::Retry
+                    }
+                })
+                .create()
+        })?;
+        let subscriber = guarded(&root, "subscriber", &in_name, || {
+            in_service.subscriber_builder().buffer_size(2).create()
+        })?;
+        let notifier = guarded(&root, "notifier", &out_name, || {
+            out_events.notifier_builder().create()
+        })?;
+        let listener = guarded(&root, "listener", &in_name, || {
+            in_events.listener_builder().create()
+        })?;
         let telemetry = match role {
             Role::Controller => None,
             Role::Plant => {
                 let name = format!("dfac/{run}/telemetry");
-                let service = telemetry_service(&node, &name)?;
-                let publisher = service
-                    .publisher_builder()
-                    .max_loaned_samples(1)
-                    .create()
-                    .map_err(|e| setup("publisher", &name)(format!("{e:?}")))?;
+                let service = telemetry_service(&root, &node, &name)?;
+                let publisher = guarded(&root, "publisher", &name, || {
+                    service.publisher_builder().max_loaned_samples(1).create()
+                })?;
                 Some(Telemetry { service, publisher })
             }
         };
+        root.harden()?;
         Ok(Self {
             telemetry,
             node,
@@ -450,39 +547,46 @@ where
             out_name,
             in_name,
             peer: format!("dfac/{run}/{peer}"),
+            root,
         })
     }
 
     fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+        root: &RunRoot,
         node: &Node<Srv>,
         name: &str,
         safe_overflow: bool,
     ) -> Result<PortFactory<Srv, T, Stamp>, TransportError> {
-        node.service_builder(&service_name(name)?)
-            .publish_subscribe::<T>()
-            .user_header::<Stamp>()
-            .history_size(0)
-            .subscriber_max_buffer_size(2)
-            .enable_safe_overflow(safe_overflow)
-            .subscriber_max_borrowed_samples(1)
-            .max_publishers(1)
-            .max_subscribers(2)
-            .max_nodes(3)
-            .open_or_create()
-            .map_err(|e| setup("service", name)(format!("{e:?}")))
+        let sn = service_name(name)?;
+        guarded(root, "service", name, || {
+            node.service_builder(&sn)
+                .publish_subscribe::<T>()
+                .user_header::<Stamp>()
+                .history_size(0)
+                .subscriber_max_buffer_size(2)
+                .enable_safe_overflow(safe_overflow)
+                .subscriber_max_borrowed_samples(1)
+                .max_publishers(1)
+                .max_subscribers(2)
+                .max_nodes(3)
+                .open_or_create()
+        })
     }
 
     fn events(
+        root: &RunRoot,
         node: &Node<Srv>,
         name: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Srv>, TransportError> {
-        node.service_builder(&service_name(name)?)
-            .event()
-            .max_notifiers(1)
-            .max_listeners(1)
-            .max_nodes(3)
-            .open_or_create()
-            .map_err(|e| setup("event service", name)(format!("{e:?}")))
+        let sn = service_name(name)?;
+        guarded(root, "event service", name, || {
+            node.service_builder(&sn)
+                .event()
+                .max_notifiers(1)
+                .max_listeners(1)
+                .max_nodes(3)
+                .open_or_create()
+        })
     }
 
     /// The peer's node name.
@@ -614,7 +718,7 @@ where
 
     /// Err if the peer's node is dead or no longer registered.
     pub fn check_peer(&self) -> Result<(), TransportError> {
-        match peer_state(&self.peer) {
+        match peer_state(self.root.config(), &self.peer) {
             PeerState::Alive | PeerState::Unknown => Ok(()),
             state => Err(self.gone(state)),
         }
@@ -629,7 +733,7 @@ where
             // ending: this is off any frame's path) until the registry no longer lists it.
             for _ in 0..20 {
                 let _ = self.node.try_cleanup_dead_nodes();
-                if peer_state(&self.peer) != PeerState::Dead {
+                if peer_state(self.root.config(), &self.peer) != PeerState::Dead {
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(5));
@@ -646,7 +750,7 @@ where
 
     /// Watch the peer's liveness from a thread of its own, every `every`.
     pub fn watch(&self, every: Duration) -> std::io::Result<PeerWatch> {
-        PeerWatch::spawn(&self.peer, every)
+        PeerWatch::start(&self.peer, Some(self.root.config().clone()), every)
     }
 }
 
@@ -699,14 +803,25 @@ impl PlantSide {
     }
 }
 
-/// What the node registry says of node `name` (`dfac/<run>/plant`, `.../controller`).
-pub fn node_state(name: &str) -> PeerState {
-    peer_state(name)
+/// The iceoryx2 configuration (root path, prefix, time-outs) of this user's run `run` if its
+/// root exists, for tools and tests that open the run's services with iceoryx2 directly.
+pub fn run_config(run: &str) -> Option<Config> {
+    RunRoot::lookup(run)
 }
 
-fn peer_state(peer: &str) -> PeerState {
+/// What the node registry of run `<run>` says of node `name` (`dfac/<run>/plant`,
+/// `.../controller`); [`PeerState::Gone`] when this user has no such run (its root is gone).
+pub fn node_state(name: &str) -> PeerState {
+    match root::run_of_node(name).and_then(RunRoot::lookup) {
+        Some(config) => peer_state(&config, name),
+        None => PeerState::Gone,
+    }
+}
+
+/// What the node registry of `config` says of node `peer` (reads this run's registry only).
+fn peer_state(config: &Config, peer: &str) -> PeerState {
     let mut state = PeerState::Gone;
-    let _ = Node::<Srv>::list(config(), |s| {
+    let _ = Node::<Srv>::list(config, |s| {
         let (name, st) = match &s {
             NodeState::Alive(v) => (
                 v.details().as_ref().map(|d| d.name().as_str().to_string()),
@@ -741,8 +856,15 @@ struct WatchShared {
 }
 
 impl PeerWatch {
-    /// Start watching node `peer` every `every`.
+    /// Start watching node `peer` (`dfac/<run>/<role>`) of this user's run `<run>` every
+    /// `every`.
     pub fn spawn(peer: &str, every: Duration) -> std::io::Result<Self> {
+        Self::start(peer, None, every)
+    }
+
+    /// [`PeerWatch::spawn`] with the run's configuration if known (else looked up from the
+    /// name, until the run's root exists).
+    fn start(peer: &str, config: Option<Config>, every: Duration) -> std::io::Result<Self> {
         let shared = Arc::new(WatchShared {
             state: AtomicU8::new(PeerState::Unknown as u8),
             lost_ns: AtomicU64::new(0),
@@ -752,8 +874,15 @@ impl PeerWatch {
         let thread = std::thread::Builder::new()
             .name("peer-watch".into())
             .spawn(move || {
+                let mut config = config;
                 while !sh.stop.load(Ordering::Relaxed) {
-                    let st = peer_state(&peer);
+                    if config.is_none() {
+                        config = root::run_of_node(&peer).and_then(RunRoot::lookup);
+                    }
+                    let st = match &config {
+                        Some(c) => peer_state(c, &peer),
+                        None => PeerState::Gone,
+                    };
                     if st != PeerState::Alive && sh.lost_ns.load(Ordering::Relaxed) == 0 {
                         sh.lost_ns.store(mono_ns(), Ordering::Relaxed);
                     }

@@ -79,7 +79,10 @@ fn peer_with_other_frame_definitions_is_refused() {
     );
     let run = run_id("mismatch");
     let _plant = PlantSide::plant(&run, Link::Lockstep).unwrap();
+    // The run's own root and prefix (a node on iceoryx2's defaults would not see it).
+    let config = dfac_ipc::transport::run_config(&run).expect("the plant made the run's root");
     let node = iceoryx2::prelude::NodeBuilder::new()
+        .config(&config)
         .create::<iceoryx2::prelude::ipc::Service>()
         .unwrap();
     let name = iceoryx2::prelude::ServiceName::new(&format!("dfac/{run}/sensors")).unwrap();
