@@ -117,20 +117,27 @@ fn user_base() -> PathBuf {
 }
 
 /// The folder name of run `run`: the id itself when it is short and made of safe characters,
-/// else a hash of it (the event sockets live in the root, and a socket path has at most 107
-/// bytes).
+/// else 12 hex digits of a hash of it. Short because iceoryx2's event sockets live in the
+/// root (see [`SOCKET_PATH_MAX`]).
 fn run_folder(run: &str) -> String {
     let safe = |c: char| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.');
-    if !run.is_empty() && run.len() <= 40 && run.chars().all(safe) && !run.starts_with('.') {
+    if !run.is_empty() && run.len() <= 16 && run.chars().all(safe) && !run.starts_with('.') {
         run.to_string()
     } else {
-        // FNV-1a 64: a stable name for an id that cannot be used as is.
+        // FNV-1a 64, top 48 bits: a stable name for an id that cannot be used as is (two ids
+        // of one user that collide would share a root, which only shares the registry).
         let h = run.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
         });
-        format!("h{h:016x}")
+        format!("h{:012x}", h >> 16)
     }
 }
+
+/// The longest path of a Unix socket (`sun_path` is 108 bytes with its NUL).
+const SOCKET_PATH_MAX: usize = 107;
+/// What iceoryx2 appends to root and prefix for an event socket: a port id (u128, at most
+/// 39 decimal digits) and `.event`.
+const SOCKET_NAME_TAIL: usize = 39 + ".event".len();
 
 /// The node name `dfac/<run>/<role>` split into its run.
 pub(crate) fn run_of_node(node: &str) -> Option<&str> {
@@ -213,6 +220,18 @@ fn config_for(dir: &Path, prefix: &str) -> Result<Config, TransportError> {
     let mut c = Config::default();
     let mut root = dir.as_os_str().as_encoded_bytes().to_vec();
     root.push(b'/');
+    if root.len() + prefix.len() + SOCKET_NAME_TAIL > SOCKET_PATH_MAX {
+        return Err(TransportError::Name {
+            name: dir.display().to_string(),
+            reason: format!(
+                "too long for iceoryx2's event sockets in it ({} + {} bytes of names > {}): \
+                 set TMPDIR to a shorter folder",
+                root.len(),
+                prefix.len() + SOCKET_NAME_TAIL,
+                SOCKET_PATH_MAX
+            ),
+        });
+    }
     let root = iceoryx2::prelude::Path::new(&root).map_err(|e| TransportError::Name {
         name: dir.display().to_string(),
         reason: format!("not usable as iceoryx2 root path: {e:?}"),
