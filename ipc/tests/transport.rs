@@ -171,3 +171,51 @@ fn wall_clock_link_overwrites_the_oldest_and_stamps_every_frame() {
     assert!(before <= r.stamp.sent_ns && r.stamp.sent_ns <= r.taken_ns);
     assert_eq!(c.drain().unwrap().newest, None, "drained");
 }
+
+/// iceoryx2 0.10 retries for ever to open a shared-memory object that has been emptied. The
+/// node counter is the one object of a run that iceoryx2 makes world-writable (for a moment,
+/// before the transport makes it 0600), so someone may have emptied it: a node creation that
+/// finds it so ends within the bound (4 s of watchdog, then the counter is replaced) with an
+/// error naming the run, the node and the counter, instead of hanging.
+#[test]
+fn an_emptied_node_counter_is_a_bounded_error_not_a_hang() {
+    let run = run_id("emptied");
+    let _plant = PlantSide::plant(&run, Link::Lockstep).unwrap();
+    let prefix = dfac_ipc::transport::run_config(&run)
+        .unwrap()
+        .global
+        .prefix
+        .to_string();
+    let counter = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            let n = p.file_name().unwrap().to_string_lossy();
+            n.starts_with(&prefix) && n.ends_with(".global_mgmt")
+        })
+        .expect("the run's node counter");
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&counter)
+        .unwrap()
+        .set_len(0)
+        .unwrap();
+    let start = std::time::Instant::now();
+    let e = match dfac_ipc::transport::Monitor::open(&run, "emptied") {
+        Ok(_) => panic!("a node on an emptied counter was created"),
+        Err(e) => e,
+    };
+    let took = start.elapsed();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, TransportError::Stalled { .. })
+            && msg.contains(&run)
+            && msg.contains("node counter"),
+        "{msg}"
+    );
+    // The watchdog's bound (4 s) plus the rest of the node creation.
+    assert!(took < Duration::from_secs(6), "took {took:?}");
+    // The next one works (the counter was replaced).
+    dfac_ipc::transport::Monitor::open(&run, "after").unwrap();
+}

@@ -431,10 +431,10 @@ impl RunRoot {
                 continue;
             };
             // 0200: still being created by its creator, not emptied.
-            if m.is_file() && m.uid() == euid() && m.len() == 0 && m.mode() & 0o777 != 0o200 {
-                if fs::remove_file(&path).is_ok() {
-                    return Some(path);
-                }
+            let emptied =
+                m.is_file() && m.uid() == euid() && m.len() == 0 && m.mode() & 0o777 != 0o200;
+            if emptied && fs::remove_file(&path).is_ok() {
+                return Some(path);
             }
         }
         None
