@@ -282,6 +282,8 @@ fn guarded<T, E: Debug>(
     name: &str,
     f: impl FnOnce() -> Result<T, E>,
 ) -> Result<T, TransportError> {
+    // Nothing planted under the run's prefix just before iceoryx2 opens or creates a name.
+    root.harden()?;
     let start = Instant::now();
     let (r, _) = bounded(root, &format!("{what} {name:?}"), || None::<()>, f);
     r.map_err(|e| {

@@ -293,7 +293,13 @@ impl RunRoot {
 
     /// One attempt; `None` when the folder is being removed (try again).
     fn try_open(run: &str, dir: &Path) -> Result<Option<Self>, TransportError> {
-        private_dir(dir)?;
+        match private_dir(dir) {
+            // Removed between the mkdir and the check by the run's last process or a sweep.
+            Err(TransportError::Io { source, .. }) if source.kind() == ErrorKind::NotFound => {
+                return Ok(None)
+            }
+            r => r?,
+        }
         let lock_path = dir.join("lock");
         let lock = match OpenOptions::new()
             .read(true)
