@@ -239,6 +239,34 @@ fn inner() {
             }
         }
     }
+    // A file the other user plants under the run's prefix (learnt from the listing) is
+    // refused by the next process that sets up on the run (a monitor attaching), at once;
+    // the running plant and controller go on.
+    let prefix = files[0].split('_').take(2).collect::<Vec<_>>().join("_") + "_";
+    let planted = format!("/dev/shm/{prefix}planted");
+    let o = as_other(&format!(": > {planted} && chmod 666 {planted}"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = Instant::now();
+    let o = dfac()
+        .args(["monitor", "--run-id", &run, "--every", "1000"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!(
+        "dfac monitor --run-id {run} with {planted} planted by {OTHER}: exit {:?} after {:?}\n  {}",
+        o.status.code(),
+        t.elapsed(),
+        err.trim()
+    );
+    assert!(
+        !o.status.success() && err.contains("refusing") && err.contains("planted"),
+        "{err}"
+    );
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "took {:?}",
+        t.elapsed()
+    );
     // Every file of the run in /dev/shm is this user's and closed to everyone else.
     for f in &files {
         let m = std::fs::metadata(format!("/dev/shm/{f}")).unwrap();
@@ -262,11 +290,12 @@ fn inner() {
 
     // 3. The run removed its own resources and nothing of the other user's.
     assert!(!Path::new(&root).exists(), "{root} left behind");
-    assert!(
-        our_shm_files().is_empty(),
-        "left in /dev/shm: {:?}",
-        our_shm_files()
-    );
+    // All but the other user's planted file, which is not this run's to remove.
+    let left: Vec<_> = our_shm_files()
+        .into_iter()
+        .filter(|f| !planted.ends_with(f.as_str()))
+        .collect();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
     assert!(Path::new("/dev/shm/iox2_node.0_10_0.global_mgmt").exists());
     println!("after the run:\n{}{}", ls(&base), ls("/dev/shm"));
 
