@@ -12,8 +12,9 @@
 //! * prefix `dfac<uid>_<token>_` for every name in `/dev/shm`, where the token is 64 random
 //!   bits drawn by whoever created the run folder and kept in it (file `prefix`, 0600): another
 //!   user cannot guess the names before they exist, so cannot plant files under them. Before
-//!   and after every setup call (node, service, port) every file of this prefix is checked
-//!   (owned by this user, or the run is refused) and made 0600 (the node counter included).
+//!   every setup call (node, service, port), after each node creation and at the end of a
+//!   side's setup, every file of this prefix is checked (owned by this user, or the run is
+//!   refused) and made 0600 (the node counter included).
 //!
 //! Every process of the run (plant, controller, monitors) holds a shared `flock` on
 //! `<run>/lock` while it uses the root; the last one to let go (its exclusive try-lock
