@@ -217,6 +217,9 @@ fn prefix_of(token: &str) -> String {
     format!("dfac{}_{token}_", euid())
 }
 
+/// The run's iceoryx2 configuration: iceoryx2's defaults (no search for an `iceoryx2.toml`,
+/// so every process of the run sees the same values) with the run's root path and prefix and
+/// our creation time-out.
 fn config_for(dir: &Path, prefix: &str) -> Result<Config, TransportError> {
     let mut c = Config::default();
     let mut root = dir.as_os_str().as_encoded_bytes().to_vec();
