@@ -52,8 +52,11 @@ pub fn code(e: &anyhow::Error, default: u8) -> u8 {
 
 /// The termination request in `e`'s chain, if it was stopped by one.
 pub fn interrupted(e: &anyhow::Error) -> Option<Interrupted> {
-    // anyhow's own downcast sees a context value as well as a wrapped error.
-    e.downcast_ref::<Interrupted>().copied()
+    // anyhow's own downcast sees a context value as well as a wrapped error; the chain walk
+    // finds one that is the source of another error (`TransportError::Stopped`).
+    e.downcast_ref::<Interrupted>()
+        .or_else(|| e.chain().find_map(|c| c.downcast_ref::<Interrupted>()))
+        .copied()
 }
 
 #[cfg(test)]
@@ -127,6 +130,15 @@ mod tests {
         for (i, (e, default, want)) in rows.iter().enumerate() {
             assert_eq!(code(e, *default), *want, "row {i}: {e:#}");
         }
+    }
+
+    #[test]
+    fn a_stopped_wait_is_a_stop_not_a_link_failure() {
+        let e = anyhow::Error::new(TransportError::Stopped(Interrupted {
+            signal: libc::SIGTERM,
+        }))
+        .context("waiting for the controller process");
+        assert_eq!(code(&e, LINK), 143);
     }
 
     #[test]

@@ -946,6 +946,10 @@ fn pil(
     let end = supervise(&mut plant, &mut controller, period_ms)
         .context("waiting for the PIL processes")
         .map_err(io)?;
+    // Both children have ended: whatever a killed one left of the run's iceoryx2 resources.
+    if let Err(e) = dfac_ipc::transport::release_run(&run_id) {
+        eprintln!("dfac pil: cleaning up run {run_id}'s iceoryx2 resources: {e}");
+    }
     let (p, c) = (end.plant, end.controller);
     let failed = end.stopped.is_some() || !matches!((p.code(), c.code()), (Some(0 | 1), Some(0)));
     if failed {

@@ -232,7 +232,20 @@ fn a_killed_pil_leaves_no_orphans() {
 #[test]
 fn when_one_pil_child_dies_the_other_is_told_at_once() {
     let dir = temp_dir("failfast");
-    let child = dfac(&["pil", "--duration", LONG, "--out", "p", "-q"], &dir);
+    let run = format!("ff{}", std::process::id());
+    let child = dfac(
+        &[
+            "pil",
+            "--duration",
+            LONG,
+            "--out",
+            "p",
+            "-q",
+            "--run-id",
+            &run,
+        ],
+        &dir,
+    );
     let pid = child.id();
     // The controller killed as soon as it exists: before it connects, so the plant would
     // otherwise wait out its 30 s connect give-up.
@@ -252,6 +265,32 @@ fn when_one_pil_child_dies_the_other_is_told_at_once() {
         "dfac pil ended {took:?} after the controller died"
     );
     assert!(!err.contains("still running"), "{err}");
+    assert!(
+        dfac_ipc::transport::run_config(&run).is_none(),
+        "run {run}'s iceoryx2 root is left behind"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn both_pil_children_killed_leave_no_iceoryx2_resources() {
+    let dir = temp_dir("bothkilled");
+    let run = format!("bk{}", std::process::id());
+    let (child, kids) = pil_under_way(&dir, &["--run-id", &run]);
+    assert!(dfac_ipc::transport::run_config(&run).is_some());
+    for k in &kids {
+        signal(*k, libc::SIGKILL);
+    }
+    let (status, err) = finish(child, STOP_LIMIT);
+    assert_eq!(status.code(), Some(4), "{err}");
+    // Neither child could remove the run's root and shared memory: dfac pil did.
+    assert!(
+        dfac_ipc::transport::run_config(&run).is_none(),
+        "run {run}'s iceoryx2 root is left behind"
+    );
+    let marker =
+        std::fs::read_to_string(partial(&dir.join("p")).unwrap().join("INCOMPLETE")).unwrap();
+    assert!(marker.contains("killed by signal 9"), "{marker}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -168,6 +168,9 @@ pub enum TransportError {
         #[source]
         source: std::io::Error,
     },
+    /// A termination was requested while waiting (`crate::process`): the wait ends at once.
+    #[error("the wait was stopped")]
+    Stopped(#[source] crate::process::Interrupted),
     /// An iceoryx2 open or creation waited past its time-out.
     #[error("run {run:?}: {what}: gave up after {after:?} waiting for {waited_for}")]
     Stalled {
@@ -607,6 +610,8 @@ where
                 let _ = self.subscriber.update_connections();
                 return Ok(());
             }
+            // A peer that will never come must not hold a stopped process for the time-out.
+            crate::process::check().map_err(TransportError::Stopped)?;
             if start.elapsed() > timeout {
                 return Err(TransportError::Connect {
                     peer: self.peer.clone(),
@@ -697,12 +702,13 @@ where
         }
         loop {
             let mut woke = false;
-            self.listener
-                .timed_wait(|_| woke = true, wait.deadline)
-                .map_err(|e| TransportError::Receive {
-                    service: self.in_name.clone(),
-                    reason: format!("{e:?}"),
-                })?;
+            let waited = self.listener.timed_wait(|_| woke = true, wait.deadline);
+            // A termination signal ends the blocking wait (EINTR) or is seen at the deadline.
+            crate::process::check().map_err(TransportError::Stopped)?;
+            waited.map_err(|e| TransportError::Receive {
+                service: self.in_name.clone(),
+                reason: format!("{e:?}"),
+            })?;
             if let Some(f) = self.try_receive()? {
                 return Ok(f);
             }
@@ -803,6 +809,15 @@ impl PlantSide {
             .map(|_| ())
             .map_err(|e| err(format!("{e:?}")))
     }
+}
+
+/// Remove run `run`'s iceoryx2 resources (its root folder and `/dev/shm` files) if no process
+/// of it holds them any more: what a run's last process does when it ends, done by `dfac pil`
+/// after its children have ended, for a child that was killed before it could. A run still in
+/// use is left alone.
+pub fn release_run(run: &str) -> Result<(), TransportError> {
+    drop(RunRoot::open(run)?);
+    Ok(())
 }
 
 /// The iceoryx2 configuration (root path, prefix, time-outs) of this user's run `run` if its
