@@ -2,7 +2,8 @@
 //! classified, the innermost classified one decides (it is the root cause: "frame 12: sending
 //! the command: the peer is gone" is a link failure; "writing telemetry.csv: no space left"
 //! an I/O one, whichever command met it). A termination request decides over everything (the
-//! run was stopped; what failed while stopping is a consequence).
+//! run was stopped; what failed while stopping is a consequence), then an explicit
+//! [`BadInput`] context (the input could not be read: the user's to fix).
 //!
 //! 0 success; 1 a complete run that missed a requirement; 2 bad input; 3 a run-time failure
 //! (I/O, model); 4 a PIL peer or link failure; 128 + n stopped by signal n (130 SIGINT, 143
@@ -23,6 +24,12 @@ pub const INPUT: u8 = 2;
 pub const RUNTIME: u8 = 3;
 /// A processor-in-the-loop peer or its link failed.
 pub const LINK: u8 = 4;
+
+/// Context marking an error as bad input whatever its cause: a scenario file or a log that
+/// cannot be read is the user's input, not a run-time I/O failure.
+#[derive(Clone, Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
 
 /// What one cause in a chain says about the exit code, if anything.
 fn classify(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
@@ -46,6 +53,9 @@ fn classify(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
 pub fn code(e: &anyhow::Error, default: u8) -> u8 {
     if let Some(i) = interrupted(e) {
         return i.exit_code();
+    }
+    if e.downcast_ref::<BadInput>().is_some() {
+        return INPUT;
     }
     e.chain().filter_map(classify).last().unwrap_or(default)
 }
@@ -86,6 +96,13 @@ mod tests {
                 3,
             ),
             (gone().context("frame 12"), 3, 4),
+            // Reading the user's input: bad input, though the cause is an I/O error.
+            (
+                io(std::io::ErrorKind::NotFound)
+                    .context(BadInput("reading scenario x.toml".into())),
+                3,
+                2,
+            ),
             (
                 anyhow::Error::new(SimError::Config {
                     key: "plant.spacecraft.mass_kg".into(),

@@ -388,7 +388,7 @@ fn load(args: &ScenarioArgs) -> Result<Scenario, Failure> {
     let text = match &args.scenario {
         Some(p) => Some((
             std::fs::read_to_string(p)
-                .with_context(|| format!("reading scenario {}", p.display()))
+                .context(exit::BadInput(format!("reading scenario {}", p.display())))
                 .map_err(|e| Failure(2, e))?,
             p.display().to_string(),
         )),
@@ -474,7 +474,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
             simulate(&scn, place, telemetry_every, quiet, mode)
         }
         Command::Replay { log } => {
-            let r = dfac::replay::replay(&log).map_err(|e| Failure(2, e))?;
+            // Whatever fails here is the log's (unreadable, corrupt, truncated): bad input.
+            let r = dfac::replay::replay(&log).map_err(|e| {
+                Failure(
+                    2,
+                    e.context(exit::BadInput(format!("replaying {}", log.display()))),
+                )
+            })?;
             say!(
                 "dfac replay {}: {} frames compared",
                 log.display(),
