@@ -15,10 +15,10 @@
 //! for bit. Off-nominal frames follow fixed policies, each counted:
 //!
 //! Controller (sensor frame k due at its release k):
-//! * **fresh** (frame k arrived): the DFAC steps on it ([`Kind::Measured`]).
+//! * **fresh** (frame k arrived): the DFAC steps on it ([`Kind::Measured`](crate::replay::Kind::Measured)).
 //! * **missing** (nothing new) or **stale** (only frames older than k arrived; they are
 //!   discarded: their instant has passed): the DFAC steps on an empty frame k, no valid
-//!   measurement, so the embedded model predicts ([`Kind::Predicted`]); time stays in step.
+//!   measurement, so the embedded model predicts ([`Kind::Predicted`](crate::replay::Kind::Predicted)); time stays in step.
 //! * **ahead** (a frame newer than k: the controller woke late): the DFAC steps through every
 //!   frame number up to the newest, on the frames received (the link holds two) and
 //!   predicted on the others; only the newest frame's command is sent.
@@ -43,7 +43,7 @@
 //! * A dead or vanished controller before the last frame ends the run with an error.
 //!
 //! Nothing of ours on either real-time path does I/O or allocates: frames and per-frame stamps
-//! go to buffers sized at start, the controller's log to a [`BackgroundRecorder`] thread,
+//! go to buffers sized at start, the controller's log to a [`BackgroundRecorder`](crate::replay::BackgroundRecorder) thread,
 //! liveness comes from a [`dfac_ipc::transport::PeerWatch`] thread; files are written after
 //! the run. iceoryx2 0.10.0 allocates one small block per published sample (upstream issue
 //! eclipse-iceoryx/iceoryx2#101); `tests/alloc_free.rs` counts both.
