@@ -332,6 +332,8 @@ enum Command {
         #[arg(long, value_name = "S", default_value_t = 30.0)]
         wait_s: f64,
     },
+    /// Monte Carlo campaign: dispersed and gridded runs on all cores, resumable, sharded.
+    Campaign(dfac::campaign::CampaignArgs),
     /// Print or check scenarios.
     Scenario {
         /// Write the embedded default scenario to stdout.
@@ -421,6 +423,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 ));
             }
             Ok(())
+        }
+        Command::Campaign(args) => {
+            stop_on_signals(None)?;
+            dfac::campaign::main(args).map_err(|f| Failure(f.code, f.error))
         }
         Command::Timing(args) => {
             args.validate().map_err(|e| Failure(2, e))?;

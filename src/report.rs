@@ -26,13 +26,11 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     crate::results::write(path, bytes)
 }
 
-/// Analyse a run and write the report files into `out`.
-pub fn write(
-    scn: &Scenario,
-    run: &RunOutcome,
-    out: &Path,
-    mode: &'static str,
-) -> anyhow::Result<Summary> {
+/// `dfac-report`'s inputs from a scenario and a run.
+fn inputs<'a>(
+    scn: &'a Scenario,
+    run: &'a RunOutcome,
+) -> (dfac_report::Setup<'a>, dfac_report::Run<'a, PlantLink>) {
     let a = &scn.dfac.acquisition;
     let setup = dfac_report::Setup {
         tool: concat!("dfac ", env!("CARGO_PKG_VERSION")),
@@ -53,6 +51,29 @@ pub fn write(
         counters: run.counters,
         link: run.link.as_ref(),
     };
+    (setup, input)
+}
+
+/// Analyse a run without writing any file: the summary alone (for a campaign's runs whose
+/// folders are not kept). The figures are rendered and dropped.
+pub fn summarise(scn: &Scenario, run: &RunOutcome, mode: &'static str) -> anyhow::Result<Summary> {
+    fn discard(_: &Path, _: &[u8]) -> std::io::Result<()> {
+        Ok(())
+    }
+    let (setup, input) = inputs(scn, run);
+    // No folder: nothing is written there, and no telemetry.csv is found in it.
+    let nowhere = Path::new("/nonexistent/dfac-summary-only");
+    dfac_report::analyse(&setup, &input, nowhere, mode, discard)
+}
+
+/// Analyse a run and write the report files into `out`.
+pub fn write(
+    scn: &Scenario,
+    run: &RunOutcome,
+    out: &Path,
+    mode: &'static str,
+) -> anyhow::Result<Summary> {
+    let (setup, input) = inputs(scn, run);
     let summary = dfac_report::analyse(&setup, &input, out, mode, write_file)?;
     write_file(
         &out.join("timing.json"),
