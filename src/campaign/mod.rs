@@ -88,7 +88,7 @@ pub struct CampaignArgs {
 /// Options of a campaign run.
 #[derive(clap::Args, Debug, Clone)]
 pub struct RunArgs {
-    /// Campaign folder (default: runs/campaign-<name>); an existing one of the same
+    /// Campaign folder (default: runs/campaign-NAME); an existing one of the same
     /// campaign is resumed, any other non-empty folder refused.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -116,7 +116,7 @@ pub enum Action {
         /// The run index.
         #[arg(long)]
         index: u64,
-        /// Results folder (default: runs/<campaign>-run<index>-<UTC time>).
+        /// Results folder (default: runs/CAMPAIGN-runINDEX-UTCTIME).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
         /// Replace a results folder that is not empty.

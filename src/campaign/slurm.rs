@@ -30,7 +30,7 @@ pub struct SlurmArgs {
     #[arg(long, value_name = "A")]
     pub account: Option<String>,
     /// Folder of the shards, the merged result and the scripts (default:
-    /// runs/campaign-<name>-slurm); must be on a file system every node sees.
+    /// runs/campaign-NAME-slurm); must be on a file system every node sees.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
 }

@@ -1,0 +1,333 @@
+//! Whole-campaign tests of `dfac campaign`: tiny campaigns of 600 s runs (each ~0.2 s here).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn dfac() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dfac"))
+}
+
+/// A fresh scratch folder for one test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dfac-campaign-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(dir: &Path, args: &[&str]) -> Output {
+    let out = dfac().current_dir(dir).args(args).output().unwrap();
+    eprintln!(
+        "dfac {}: {:?}\n{}{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+const HEAD: &str = "[campaign]\nname = \"tiny\"\nseed = 11\nduration_s = 600.0\nretain_worst = 2\nretain_failing = false\n";
+
+/// A grid of two altitudes, three runs per cell, two dispersions (one per vector component).
+fn grid_campaign() -> String {
+    format!(
+        "{HEAD}runs = 3\n\
+         [[grid]]\nkey = \"plant.orbit.altitude_km\"\nvalues = [245.0, 265.0]\n\
+         [[dispersion]]\nkey = \"plant.spacecraft.mass_kg\"\ndist = \"normal\"\nsigma = 5.0\n\
+         [[dispersion]]\nkey = \"plant.ita.scale_factor\"\ndist = \"uniform\"\nmin = 0.97\nmax = 1.0\n"
+    )
+}
+
+/// Rows by index, without their wall time (the one field that is not reproducible).
+fn rows(dir: &Path) -> BTreeMap<u64, serde_json::Value> {
+    let mut out = BTreeMap::new();
+    for e in std::fs::read_dir(dir.join("rows")).unwrap() {
+        let p = e.unwrap().path();
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        out.insert(v["index"].as_u64().unwrap(), v);
+    }
+    out
+}
+
+/// results.csv without its wall_time_s column.
+fn csv_without_wall_time(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = head.iter().position(|c| *c == "wall_time_s").unwrap();
+    assert_eq!(k, head.len() - 1, "wall_time_s is the last column");
+    std::iter::once(head[..k].join(","))
+        .chain(lines.map(|l| l.rsplit_once(',').unwrap().0.to_string()))
+        .collect()
+}
+
+fn listing(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn local_run_and_three_merged_shards_agree_and_rerun_reproduces_a_hash() {
+    let d = scratch("shards");
+    std::fs::write(d.join("c.toml"), grid_campaign()).unwrap();
+    assert!(run(
+        &d,
+        &["campaign", "c.toml", "--out", "local", "--jobs", "2", "--quiet"]
+    )
+    .status
+    .success());
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        let out = format!("shard-{i}");
+        assert!(run(
+            &d,
+            &["campaign", "c.toml", "--shard", &shard, "--out", &out, "--jobs", "1", "--quiet"]
+        )
+        .status
+        .success());
+        // A shard holds its own indices only.
+        let r = rows(&d.join(&out));
+        assert_eq!(r.keys().copied().collect::<Vec<_>>(), vec![i, i + 3]);
+    }
+    assert!(run(
+        &d,
+        &["campaign", "merge", "shard-0", "shard-1", "shard-2", "--out", "merged"]
+    )
+    .status
+    .success());
+    let (local, merged) = (d.join("local"), d.join("merged"));
+    let (a, b) = (rows(&local), rows(&merged));
+    assert_eq!(a.len(), 6);
+    assert_eq!(a, b, "per-run rows (hashes, margins, dispersed values)");
+    let hashes: std::collections::BTreeSet<_> = a
+        .values()
+        .map(|r| r["command_hash"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(hashes.len(), 6, "every run differs");
+    assert_eq!(
+        std::fs::read_to_string(local.join("campaign.md")).unwrap(),
+        std::fs::read_to_string(merged.join("campaign.md")).unwrap()
+    );
+    assert_eq!(
+        csv_without_wall_time(&local),
+        csv_without_wall_time(&merged)
+    );
+    assert_eq!(
+        listing(&local.join("figures")),
+        listing(&merged.join("figures"))
+    );
+    for f in listing(&local.join("figures")) {
+        assert_eq!(
+            std::fs::read(local.join("figures").join(&f)).unwrap(),
+            std::fs::read(merged.join("figures").join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+    assert!(listing(&local.join("figures")).contains(&"scatter_plant_orbit_altitude_km.svg".into()));
+    // Retention: the 2 worst runs' folders, the same ones in both.
+    assert_eq!(listing(&local.join("runs")).len(), 2);
+    assert_eq!(listing(&local.join("runs")), listing(&merged.join("runs")));
+    // The Parquet table has a row per run.
+    {
+        use parquet::file::reader::{FileReader, SerializedFileReader};
+        let f = std::fs::File::open(local.join("results.parquet")).unwrap();
+        let r = SerializedFileReader::new(f).unwrap();
+        assert_eq!(r.metadata().file_metadata().num_rows(), 6);
+        let schema = r.metadata().file_metadata().schema_descr();
+        assert!(schema
+            .columns()
+            .iter()
+            .any(|c| c.name() == "a_x_F1_margin_db"));
+        assert!(schema
+            .columns()
+            .iter()
+            .any(|c| c.name() == "plant.spacecraft.mass_kg"));
+    }
+    // Rerun of one index: its full folder, the same command hash.
+    let out = run(
+        &d,
+        &[
+            "campaign",
+            "rerun",
+            "c.toml",
+            "--index",
+            "4",
+            "--out",
+            "rerun4",
+            "--telemetry-every",
+            "0",
+            "--quiet",
+        ],
+    );
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{:?}", out.status);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("rerun4/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["command_hash"], a[&4]["command_hash"]);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn bad_keys_and_values_are_refused_before_any_run() {
+    let d = scratch("refused");
+    for (body, key, what) in [
+        (
+            "[[dispersion]]\nkey = \"plant.spacecraft.colour\"\ndist = \"uniform\"\nmin = 1.0\nmax = 2.0\n",
+            "plant.spacecraft",
+            "colour",
+        ),
+        (
+            "[[dispersion]]\nkey = \"plant.orbit.altitude_km\"\ndist = \"uniform\"\nmin = 100.0\nmax = 300.0\n",
+            "plant.orbit.altitude_km",
+            "[150, 1000]",
+        ),
+        (
+            "[[grid]]\nkey = \"plant.atmosphere.ap\"\nvalues = [15.0, -3.0]\n",
+            "plant.atmosphere.ap",
+            "-3",
+        ),
+        (
+            "[[dispersion]]\nkey = \"plant.mta.scale_factors[8]\"\ndist = \"normal\"\nsigma = 0.01\n",
+            "plant.mta.scale_factors[8]",
+            "out of range",
+        ),
+    ] {
+        std::fs::write(d.join("c.toml"), format!("{HEAD}runs = 2\n{body}")).unwrap();
+        let out = run(&d, &["campaign", "c.toml", "--out", "o", "--quiet"]);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(key) && err.contains(what), "{err}");
+        assert!(!d.join("o").exists(), "nothing is started");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_resumed_campaign_does_not_rerun_finished_indices() {
+    let d = scratch("resume");
+    std::fs::write(d.join("c.toml"), format!("{HEAD}runs = 5\n")).unwrap();
+    assert!(run(
+        &d,
+        &[
+            "campaign",
+            "c.toml",
+            "--out",
+            "o",
+            "--jobs",
+            "2",
+            "--max-runs",
+            "2",
+            "--quiet"
+        ]
+    )
+    .status
+    .success());
+    let first: BTreeMap<String, Vec<u8>> = listing(&d.join("o/rows"))
+        .into_iter()
+        .map(|f| {
+            let b = std::fs::read(d.join("o/rows").join(&f)).unwrap();
+            (f, b)
+        })
+        .collect();
+    assert_eq!(first.len(), 2);
+    assert!(
+        !d.join("o/campaign.md").exists(),
+        "not summarised before it is complete"
+    );
+    let out = run(&d, &["campaign", "c.toml", "--out", "o", "--jobs", "2"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("2 of 5 runs done, 3 to run"));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("3 in this invocation"));
+    assert_eq!(listing(&d.join("o/rows")).len(), 5);
+    // The finished rows are untouched (their wall times would differ if run again).
+    for (f, b) in &first {
+        assert_eq!(&std::fs::read(d.join("o/rows").join(f)).unwrap(), b, "{f}");
+    }
+    // A changed campaign file is refused in the same folder.
+    std::fs::write(d.join("c.toml"), format!("{HEAD}runs = 6\n")).unwrap();
+    let out = run(&d, &["campaign", "c.toml", "--out", "o", "--quiet"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fingerprint"));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn failing_runs_are_recorded_and_the_campaign_completes() {
+    let d = scratch("faults");
+    std::fs::write(
+        d.join("c.toml"),
+        format!("{HEAD}runs = 4\n[inject]\npanic = [1]\nerror = [2]\n")
+            .replace("retain_failing = false", "retain_failing = true"),
+    )
+    .unwrap();
+    let out = run(
+        &d,
+        &["campaign", "c.toml", "--out", "o", "--jobs", "2", "--quiet"],
+    );
+    assert!(out.status.success());
+    let r = rows(&d.join("o"));
+    assert_eq!(r.len(), 4);
+    assert_eq!(r[&1]["status"], "panic");
+    assert_eq!(r[&1]["exit_code"], 101);
+    assert!(r[&1]["message"]
+        .as_str()
+        .unwrap()
+        .contains("injected panic"));
+    assert_eq!(r[&2]["status"], "error");
+    assert!(r[&0]["command_hash"].is_string() && r[&3]["command_hash"].is_string());
+    let md = std::fs::read_to_string(d.join("o/campaign.md")).unwrap();
+    assert!(
+        md.contains("Runs that did not complete") && md.contains("injected error"),
+        "{md}"
+    );
+    // Failing runs keep a folder: the error's with its scenario and message.
+    assert!(d.join("o/runs/0000002/error.txt").is_file());
+    assert!(d.join("o/runs/0000002/scenario.toml").is_file());
+    let csv = std::fs::read_to_string(d.join("o/results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_stopped_campaign_keeps_its_finished_runs_and_resumes() {
+    let d = scratch("sigint");
+    std::fs::write(d.join("c.toml"), format!("{HEAD}runs = 40\n")).unwrap();
+    let mut child = dfac()
+        .current_dir(&d)
+        .args(["campaign", "c.toml", "--out", "o", "--jobs", "1", "--quiet"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < std::time::Duration::from_secs(60) {
+        if std::fs::read_dir(d.join("o/rows")).is_ok_and(|e| e.count() >= 2) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    dfac_ipc::process::send_signal(child.id(), libc::SIGINT).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let done = listing(&d.join("o/rows")).len();
+    assert!((2..40).contains(&done), "{done}");
+    let out = run(
+        &d,
+        &["campaign", "c.toml", "--out", "o", "--jobs", "2", "--quiet"],
+    );
+    assert!(out.status.success());
+    assert_eq!(listing(&d.join("o/rows")).len(), 40);
+    let _ = std::fs::remove_dir_all(&d);
+}
