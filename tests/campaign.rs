@@ -300,7 +300,7 @@ fn failing_runs_are_recorded_and_the_campaign_completes() {
 fn a_stopped_campaign_keeps_its_finished_runs_and_resumes() {
     let d = scratch("sigint");
     std::fs::write(d.join("c.toml"), format!("{HEAD}runs = 40\n")).unwrap();
-    let mut child = dfac()
+    let child = dfac()
         .current_dir(&d)
         .args(["campaign", "c.toml", "--out", "o", "--jobs", "1", "--quiet"])
         .stderr(std::process::Stdio::piped())
