@@ -169,14 +169,14 @@ pub fn scatter(title: &str, x_label: &str, y_label: &str, pts: &[(f64, f64, bool
     let _ = writeln!(
         out,
         r##"<circle cx="{:.1}" cy="{:.1}" r="3" fill="#1f77b4"/><text x="{:.1}" y="{:.1}">TABLE 1 met</text><circle cx="{:.1}" cy="{:.1}" r="3" fill="#d62728"/><text x="{:.1}" y="{:.1}">not met</text>"##,
-        X1 - 150.0,
-        Y0 + 15.0,
-        X1 - 140.0,
-        Y0 + 19.0,
-        X1 - 60.0,
-        Y0 + 15.0,
-        X1 - 50.0,
-        Y0 + 19.0
+        X1 - 190.0,
+        Y0 - 8.0,
+        X1 - 182.0,
+        Y0 - 4.0,
+        X1 - 80.0,
+        Y0 - 8.0,
+        X1 - 72.0,
+        Y0 - 4.0
     );
     out.push_str("</svg>\n");
     out
@@ -230,7 +230,7 @@ pub fn heatmap(
                         let s = (t - 0.5) / 0.5;
                         (255, (255.0 - s * 200.0) as u8, (255.0 - s * 210.0) as u8)
                     };
-                    (format!("#{rr:02x}{gg:02x}{bb:02x}"), fmt(*v))
+                    (format!("#{rr:02x}{gg:02x}{bb:02x}"), format!("{v:.2}"))
                 }
                 _ => ("#cccccc".into(), "-".into()),
             };
