@@ -255,7 +255,13 @@ impl Worst {
     }
 }
 
-/// The runs whose full folders are kept: failing ones (when retained) and the k worst.
+/// Whether a run competes for the k worst: a complete run not already kept as failing.
+fn ranked(meta: &Meta, r: &Row) -> bool {
+    r.metrics.is_some() && !(meta.retain_failing && r.failing())
+}
+
+/// The runs whose full folders are kept: failing ones (when retained) and the k worst of the
+/// others.
 fn retained(meta: &Meta, rows: &BTreeMap<u64, Row>) -> BTreeSet<u64> {
     let mut w = Worst::new(meta.retain_worst);
     let mut keep = BTreeSet::new();
@@ -263,7 +269,7 @@ fn retained(meta: &Meta, rows: &BTreeMap<u64, Row>) -> BTreeSet<u64> {
         if meta.retain_failing && r.failing() {
             keep.insert(r.index);
         }
-        if r.metrics.is_some() {
+        if ranked(meta, r) {
             w.offer(r.worst(), r.index);
         }
     }
@@ -371,7 +377,7 @@ pub fn run(file: &Path, args: &RunArgs) -> Result<Ran, Failure> {
     let mut worst = Worst::new(c.meta.retain_worst);
     let mut failed = 0u64;
     for r in done.values() {
-        if r.metrics.is_some() {
+        if ranked(&c.meta, r) {
             worst.offer(r.worst(), r.index);
         }
         failed += u64::from(r.failing());
@@ -605,18 +611,19 @@ impl Shared<'_> {
                     crate::exit::REQUIREMENT
                 };
                 row.command_hash = Some(summary.command_hash.clone());
-                let (worst, evicted) = {
+                let kept_failing = c.meta.retain_failing && !m.table1_pass;
+                let (worst, evicted) = if kept_failing {
+                    (false, None)
+                } else {
                     let mut w = self.worst.lock().unwrap_or_else(|p| p.into_inner());
                     w.offer(m.worst_margin_db, i)
                 };
+                // Pushed out of the k worst (never a failing run kept as such). A folder still
+                // being written when its run is pushed out is removed by the final pass.
                 if let Some(e) = evicted {
-                    let failing_kept = c.meta.retain_failing
-                        && rows::read_rows_one(self.dir, e).is_some_and(|r| r.failing());
-                    if !failing_kept {
-                        let _ = std::fs::remove_dir_all(run_dir(self.dir, e));
-                    }
+                    let _ = std::fs::remove_dir_all(run_dir(self.dir, e));
                 }
-                if worst || (c.meta.retain_failing && !m.table1_pass) {
+                if worst || kept_failing {
                     self.keep_folder(i, |tmp| {
                         results::write(&tmp.join("scenario.toml"), case.scenario.to_toml())?;
                         crate::report::write(&case.scenario, &outcome, tmp, "closed_loop")?;

@@ -434,9 +434,3 @@ impl Table {
         Ok(())
     }
 }
-
-/// Run `index`'s row, if it is recorded and readable.
-pub fn read_rows_one(dir: &Path, index: u64) -> Option<Row> {
-    let text = crate::results::read_to_string(&row_path(dir, index)).ok()?;
-    serde_json::from_str(&text).ok()
-}

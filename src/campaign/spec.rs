@@ -1033,6 +1033,26 @@ mod tests {
     }
 
     #[test]
+    fn the_example_campaigns_load() {
+        for (name, text) in [
+            (
+                "dispersions",
+                include_str!("../../campaigns/dispersions.toml"),
+            ),
+            ("envelope", include_str!("../../campaigns/envelope.toml")),
+        ] {
+            let c = Campaign::load(Path::new(name), text).unwrap();
+            assert_eq!(c.meta.name, name);
+        }
+        let e = Campaign::load(
+            Path::new("envelope"),
+            include_str!("../../campaigns/envelope.toml"),
+        )
+        .unwrap();
+        assert_eq!((e.cells(), e.meta.total), (35, 70));
+    }
+
+    #[test]
     fn samplers_stay_in_their_support() {
         let mut rng = ChaCha20Rng::seed_from_u64(1);
         let d = |dist, mean, sigma, min, max| Dispersion {
