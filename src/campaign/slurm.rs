@@ -157,7 +157,7 @@ pub fn write(a: &SlurmArgs) -> Result<(), Failure> {
     );
     let _ = writeln!(
         submit,
-        "merge=$(sbatch --parsable --dependency=afterok:\"${{array%%;*}}\" {})",
+        "merge=$(sbatch --parsable --kill-on-invalid-dep=yes --dependency=afterok:\"${{array%%;*}}\" {})",
         q(&scripts.join("merge.sbatch").display().to_string())
     );
     let _ = writeln!(
