@@ -959,6 +959,29 @@ mod tests {
         assert_eq!(a.meta.fingerprint, b.meta.fingerprint);
     }
 
+    /// The stream layout is part of the file format: run 0's draws of this file are pinned
+    /// (the same bits on every machine; a change here makes old campaigns unreproducible).
+    #[test]
+    fn run_zero_draws_are_pinned() {
+        let text = format!(
+            "{HEAD}[[dispersion]]\nkey = \"plant.spacecraft.mass_kg\"\ndist = \"normal\"\nsigma = 5.0\n\
+             [[dispersion]]\nkey = \"plant.ita.scale_factor\"\ndist = \"truncated_normal\"\nmean = 0.98\nsigma = 0.01\nmin = 0.97\nmax = 0.99\n\
+             [[dispersion]]\nkey = \"plant.ita.time_constant_s\"\ndist = \"log_uniform\"\nmin = 0.01\nmax = 0.1\n\
+             [[dispersion]]\nkey = \"plant.mta.misalignment_deg\"\ndist = \"uniform\"\nmin = 0.0\nmax = 1.0\n"
+        );
+        let k = load(&text).unwrap().case(0).unwrap();
+        assert_eq!(k.seed, 215_233_092_991_132_300);
+        let want = [
+            1065.836619607098,
+            0.986301618362716,
+            0.025698593132151865,
+            0.49067109280768395,
+        ];
+        for ((key, got), want) in k.params.iter().zip(want) {
+            assert_eq!(got.to_bits(), f64::to_bits(want), "{key}: {got}");
+        }
+    }
+
     #[test]
     fn grid_cells_cover_the_product() {
         let text = format!(
