@@ -97,6 +97,16 @@ fn local_run_and_three_merged_shards_agree_and_rerun_reproduces_a_hash() {
         let r = rows(&d.join(&out));
         assert_eq!(r.keys().copied().collect::<Vec<_>>(), vec![i, i + 3]);
     }
+    // Two shards of three are not the campaign: refused, naming what is missing.
+    let out = run(
+        &d,
+        &[
+            "campaign", "merge", "shard-0", "shard-1", "--out", "partial",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("2 of 6 runs missing"));
+    assert!(!d.join("partial").exists());
     assert!(run(
         &d,
         &["campaign", "merge", "shard-0", "shard-1", "shard-2", "--out", "merged"]
