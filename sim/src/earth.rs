@@ -151,6 +151,10 @@ pub fn r_earth(theta: f64) -> Matrix3<f64> {
 
 /// Geodetic (latitude rad, longitude rad, height m) of an Earth-fixed position (WGS-84,
 /// fixed-point iteration on latitude, ten rounds: converged below 0.1 mm at LEO).
+///
+/// A round that returns its own input latitude is a fixed point: every later round would
+/// recompute the same latitude and height, so stopping there gives the ten-round result bit
+/// for bit (at LEO that happens after about five rounds).
 pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let p = (r.x * r.x + r.y * r.y).sqrt();
@@ -161,7 +165,11 @@ pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
         let s = lat.sin();
         let n = R_EQUATOR / (1.0 - e2 * s * s).sqrt();
         h = p / lat.cos() - n;
-        lat = r.z.atan2(p * (1.0 - e2 * n / (n + h)));
+        let next = r.z.atan2(p * (1.0 - e2 * n / (n + h)));
+        if next == lat {
+            break;
+        }
+        lat = next;
     }
     (lat, lon, h)
 }
