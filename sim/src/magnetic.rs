@@ -161,6 +161,12 @@ impl Igrf {
                 }
             }
         }
+        // sin, cos of m phi once per order, not once per (n, m): the same calls on the same
+        // arguments, so the same bits.
+        let mut sc = [(0.0f64, 0.0f64); N_MAX + 1];
+        for (m, x) in sc.iter_mut().enumerate().take(self.degree + 1) {
+            *x = (m as f64 * phi).sin_cos();
+        }
         let ratio = A_REF / r;
         let mut rn = ratio * ratio; // (a/r)^(n+2) starts at n = 1 with ^3 below
         let (mut br, mut bt, mut bp) = (0.0, 0.0, 0.0);
@@ -171,7 +177,7 @@ impl Igrf {
                 let i = idx(n, m);
                 let g = self.g[i] + self.gd[i] * dt_days;
                 let h = self.h[i] + self.hd[i] * dt_days;
-                let (sm, cm) = (m as f64 * phi).sin_cos();
+                let (sm, cm) = sc[m];
                 let gc = g * cm + h * sm;
                 sr += gc * p[i];
                 stt += gc * dp[i];
