@@ -146,6 +146,12 @@ impl Epoch {
 /// Earth-fixed to J2000 rotation R_E of eq. 5 at Earth angle `theta`.
 pub fn r_earth(theta: f64) -> Matrix3<f64> {
     let (s, c) = theta.sin_cos();
+    r_earth_sin_cos(s, c)
+}
+
+/// [`r_earth`] from the sine and cosine of the Earth angle.
+#[inline]
+pub fn r_earth_sin_cos(s: f64, c: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 

@@ -6,7 +6,7 @@ use crate::actuators::{Ita, Mta};
 use crate::aero::{drag_force, Atmosphere};
 use crate::config::{frames_of, PlantConfig};
 use crate::dynamics::{euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, State};
-use crate::earth::{geodetic, r_earth, Epoch, R_EQUATOR, WGS84_F};
+use crate::earth::{geodetic, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR, WGS84_F};
 use crate::gravity::{gravity_gradient_torque, Gravity};
 use crate::magnetic::Igrf;
 use crate::noise::GaussMarkov;
@@ -90,6 +90,8 @@ pub struct Plant {
     frame: u64,
     last_fix: GpsFix,
     cost: FrameCost,
+    /// The last two (t, sin, cos) of the Earth angle (see [`Plant::earth_rotation`]).
+    earth_memo: [(f64, f64, f64); 2],
 }
 
 impl std::fmt::Debug for Plant {
@@ -208,6 +210,7 @@ impl Plant {
                 velocity: [0.0; 3],
             },
             cost: FrameCost::default(),
+            earth_memo: [(f64::NAN, 0.0, 1.0); 2],
         };
         // Seed the extrapolating caches with samples at t0 and t0 + interval, the later one at a
         // Taylor-predicted position (error ~ jerk h^3 / 6 ~ mm); the first refresh replaces it.
@@ -313,6 +316,24 @@ impl Plant {
         self.theta0 + EARTH_RATE * t
     }
 
+    /// R_E at `t` through a two-entry memo: a frame needs it at t_i, t_i + h/2 (stages 2 and
+    /// 3), t_i + h and at the sample time t_{i+1}, where the next frame's first stage needs it
+    /// again. A hit returns the sine and cosine computed for the same `t`, so the same bits.
+    #[inline]
+    fn earth_rotation(&mut self, t: f64) -> Matrix3<f64> {
+        let [a, b] = self.earth_memo;
+        let (s, c) = if a.0 == t {
+            (a.1, a.2)
+        } else if b.0 == t {
+            (b.1, b.2)
+        } else {
+            let (s, c) = self.theta(t).sin_cos();
+            self.earth_memo = [(t, s, c), a];
+            (s, c)
+        };
+        r_earth_sin_cos(s, c)
+    }
+
     /// NRLMSISE-00 density at J2000 position `r` and time `t`, without variability.
     pub fn density_exact(&self, t: f64, r: &Vector3<f64>) -> f64 {
         let r_ef = r_earth(self.theta(t)).transpose() * r;
@@ -338,7 +359,7 @@ impl Plant {
         wgt: f64,
         means: &mut Means,
     ) -> Loads {
-        let re = r_earth(self.theta(t));
+        let re = self.earth_rotation(t);
         let r_ef = re.transpose() * s.r;
         let g = re * self.gravity.accel_ef(&r_ef);
         self.cost.gravity_calls += 1;
@@ -485,7 +506,7 @@ impl Plant {
         let rb: Matrix3<f64> = s.q.to_rotation_matrix().into_inner();
         let delta_omega = s.w - rb.transpose() * (w_o * r_o.column(1).into_owned());
         let euler = euler_zyx(&(r_o.transpose() * rb));
-        let r_ef = r_earth(self.theta(t)).transpose() * s.r;
+        let r_ef = self.earth_rotation(t).transpose() * s.r;
         let (_, _, altitude) = geodetic(&r_ef);
         let density = if self.density.interval == 0 {
             self.density_exact(t, &s.r)
