@@ -173,11 +173,10 @@ impl Igrf {
         for n in 1..=self.degree {
             rn *= ratio;
             let (mut sr, mut stt, mut sp) = (0.0, 0.0, 0.0);
-            for m in 0..=n {
+            for (m, &(sm, cm)) in sc.iter().enumerate().take(n + 1) {
                 let i = idx(n, m);
                 let g = self.g[i] + self.gd[i] * dt_days;
                 let h = self.h[i] + self.hd[i] * dt_days;
-                let (sm, cm) = sc[m];
                 let gc = g * cm + h * sm;
                 sr += gc * p[i];
                 stt += gc * dp[i];
