@@ -109,8 +109,23 @@ fn our_shm_files() -> Vec<String> {
         .collect()
 }
 
+/// The dfac binary the inner run uses (a copy outside /tmp and /dev/shm, see `inner`).
+static DFAC: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+
 fn dfac() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dfac"))
+    Command::new(
+        DFAC.get()
+            .map_or(Path::new(env!("CARGO_BIN_EXE_dfac")), |p| p.as_path()),
+    )
+}
+
+/// Removes the copied binary's folder when the inner run ends, passed or not.
+struct Copied(std::path::PathBuf);
+
+impl Drop for Copied {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 #[test]
@@ -154,6 +169,14 @@ fn mount_private(dir: &str) {
 }
 
 fn inner() {
+    // The private /tmp and /dev/shm hide whatever lies under them, the checkout and its
+    // target/ included when they are there (a CI clone in /tmp): run a copy of the binary
+    // kept in /var/tmp, outside both.
+    let keep = Path::new("/var/tmp").join(format!("dfac-trust-{}", std::process::id()));
+    std::fs::create_dir_all(&keep).unwrap();
+    let _copied = Copied(keep.clone());
+    std::fs::copy(env!("CARGO_BIN_EXE_dfac"), keep.join("dfac")).unwrap();
+    DFAC.set(keep.join("dfac")).unwrap();
     mount_private("/tmp");
     mount_private("/dev/shm");
     let me = euid();
