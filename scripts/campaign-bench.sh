@@ -14,9 +14,12 @@ rounds=${2:-2}
 cargo build --release -q
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-# The bench campaign: dispersions.toml limited to N runs (same draws for the first N indices).
-sed "s/^runs = 100/runs = $n/" campaigns/dispersions.toml > "$out/bench.toml"
-grep -q "^runs = $n" "$out/bench.toml"
+# The bench campaign: dispersions.toml limited to N runs (same draws for the first N indices),
+# no run folder retained (with k worst kept, the first k runs of a campaign each write a full
+# folder while the ranking fills: that is the retention's cost, not a run's).
+sed -e "s/^runs = 100/runs = $n/" -e "s/^retain_worst = [0-9]*/retain_worst = 0/" \
+    campaigns/dispersions.toml > "$out/bench.toml"
+grep -q "^runs = $n" "$out/bench.toml" && grep -q "^retain_worst = 0" "$out/bench.toml"
 declare -A wall
 for r in $(seq 1 "$rounds"); do
   for jobs in 1 2; do

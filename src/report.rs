@@ -57,13 +57,10 @@ fn inputs<'a>(
 /// Analyse a run without writing any file: the summary alone (for a campaign's runs whose
 /// folders are not kept). The figures are rendered and dropped.
 pub fn summarise(scn: &Scenario, run: &RunOutcome, mode: &'static str) -> anyhow::Result<Summary> {
-    fn discard(_: &Path, _: &[u8]) -> std::io::Result<()> {
-        Ok(())
-    }
     let (setup, input) = inputs(scn, run);
-    // No folder: nothing is written there, and no telemetry.csv is found in it.
+    // No folder: nothing is rendered or written, and no telemetry.csv is found in it.
     let nowhere = Path::new("/nonexistent/dfac-summary-only");
-    dfac_report::analyse(&setup, &input, nowhere, mode, discard)
+    dfac_report::analyse(&setup, &input, nowhere, mode, None)
 }
 
 /// Analyse a run and write the report files into `out`.
@@ -74,7 +71,7 @@ pub fn write(
     mode: &'static str,
 ) -> anyhow::Result<Summary> {
     let (setup, input) = inputs(scn, run);
-    let summary = dfac_report::analyse(&setup, &input, out, mode, write_file)?;
+    let summary = dfac_report::analyse(&setup, &input, out, mode, Some(write_file))?;
     write_file(
         &out.join("timing.json"),
         (serde_json::to_string_pretty(&run.timing)? + "\n").as_bytes(),

@@ -232,15 +232,18 @@ fn write_psd_csv(
 
 struct Figures<'a> {
     out: &'a Path,
-    write: WriteFile,
+    /// None: a summary only; no figure or CSV is rendered (a campaign's run that is not kept).
+    write: Option<WriteFile>,
     files: Vec<String>,
 }
 
 impl Figures<'_> {
     fn save(&mut self, name: &str, plot: &Plot) -> anyhow::Result<()> {
-        let path = self.out.join(name);
-        plot.save(&path, self.write)
-            .with_context(|| format!("writing {}", path.display()))?;
+        if let Some(write) = self.write {
+            let path = self.out.join(name);
+            plot.save(&path, write)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
         self.files.push(name.to_string());
         Ok(())
     }
@@ -289,7 +292,9 @@ impl Figures<'_> {
         freqs: &[f64],
         cols: &[Vec<f64>],
     ) -> anyhow::Result<()> {
-        write_psd_csv(self.write, &self.out.join(name), header, freqs, cols)?;
+        if let Some(write) = self.write {
+            write_psd_csv(write, &self.out.join(name), header, freqs, cols)?;
+        }
         self.files.push(name.to_string());
         Ok(())
     }
@@ -301,14 +306,15 @@ fn root(psd: &Psd, scale: f64) -> Vec<f64> {
 }
 
 /// Analyse a run: write the figures with their data as CSV and `summary.json` into `out`
-/// with `write`, and return the summary. `report.md` is [`markdown`] of it, with whatever
+/// with `write`, and return the summary; with `write` None, only the summary (nothing is
+/// rendered: the figures' SVG and CSV text is most of the analysis time). `report.md` is [`markdown`] of it, with whatever
 /// sections the caller appends.
 pub fn analyse<L: Clone + Serialize>(
     scn: &Setup<'_>,
     run: &Run<'_, L>,
     out: &Path,
     mode: &'static str,
-    write: WriteFile,
+    write: Option<WriteFile>,
 ) -> anyhow::Result<Summary<L>> {
     // A run shorter than twice the transient keeps its second half.
     let transient_s = scn.config.transient_s.min(0.5 * run.sim_time_s);
@@ -523,11 +529,13 @@ pub fn analyse<L: Clone + Serialize>(
         pil_link: run.link.cloned(),
         files: figs.files,
     };
-    write(
-        &out.join("summary.json"),
-        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
-    )
-    .context("writing summary.json")?;
+    if let Some(write) = write {
+        write(
+            &out.join("summary.json"),
+            (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
+        )
+        .context("writing summary.json")?;
+    }
     Ok(summary)
 }
 
