@@ -3,8 +3,11 @@
 # packages (when missing), start a single-node cluster (slurmctld + slurmd, this host's cores
 # and memory, partition "debug"), write the campaign's sbatch scripts with
 # `dfac campaign slurm`, submit the job array and its dependent merge job, wait for them and
-# print the merged campaign.md's head. The daemons this script started are stopped at the end
-# (KEEP_CLUSTER=1 leaves them running).
+# print the merged campaign.md's head; then run the same campaign locally and check that the
+# merged result equals it run for run (command hashes, every row but the wall time,
+# campaign.md). The daemons this script started are stopped at the end (KEEP_CLUSTER=1 leaves
+# them running). Here: 2 min 18 s from a fresh folder for the default (100 x 6 h runs, 4
+# array tasks on this 2-core machine, the local run included).
 #
 #   scripts/slurm-campaign.sh [CAMPAIGN.toml] [ARRAY_TASKS]
 #   (default: campaigns/dispersions.toml, 4 tasks; results in runs/slurm-<name>/merged)
@@ -127,3 +130,26 @@ if [ ! -s "$work/merged/campaign.md" ]; then
 fi
 say "merged results in $work/merged"
 sed -n '1,12p' "$work/merged/campaign.md"
+
+# The same campaign run locally (all cores): the merged result must equal it run for run.
+say "the same campaign locally, for comparison"
+rm -rf "$work/local"
+"$root/target/release/dfac" campaign "$campaign" --quiet --out "$work/local"
+python3 - "$work/local" "$work/merged" <<'PY'
+import csv, sys
+local, merged = sys.argv[1], sys.argv[2]
+def rows(d):
+    with open(f"{d}/results.csv") as f:
+        return {r["index"]: r for r in csv.DictReader(f)}
+a, b = rows(local), rows(merged)
+assert a.keys() == b.keys(), f"indices differ: {sorted(set(a) ^ set(b))}"
+diff = [i for i in a if a[i]["command_hash"] != b[i]["command_hash"]]
+assert not diff, f"command hashes differ at indices {diff}"
+# Every column but the wall time is a function of the campaign file and the index.
+cols = [c for c in next(iter(a.values())) if c != "wall_time_s"]
+other = [(i, c) for i in a for c in cols if a[i][c] != b[i][c]]
+assert not other, f"rows differ: {other[:5]}"
+md = [open(f"{d}/campaign.md").read() for d in (local, merged)]
+assert md[0] == md[1], "campaign.md differs"
+print(f"slurm-campaign: merged = local: {len(a)} runs, same command hashes and rows, campaign.md identical")
+PY
