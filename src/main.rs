@@ -973,11 +973,17 @@ fn pil(
         let (code, e) = match end.stopped {
             Some(i) => (i.exit_code(), anyhow::Error::new(i).context(what)),
             None => {
-                // The first to fail decides: its own input or I/O failure, or a peer failure.
-                let code = match end.first_failed.and_then(|s| s.code()) {
-                    Some(c @ (2 | 3)) => c as u8,
-                    _ => exit::LINK,
+                // A child's own input or I/O failure decides (the first to fail, else the
+                // other's); a link failure (4) is the other child's reaction to it: both can
+                // end within one 10 ms poll, e.g. the plant's next send finding the controller
+                // gone after its disk filled (seen in CI).
+                let own = |s: Option<std::process::ExitStatus>| {
+                    s.and_then(|s| s.code()).filter(|c| matches!(c, 2 | 3))
                 };
+                let code = own(end.first_failed)
+                    .or(own(Some(p)))
+                    .or(own(Some(c)))
+                    .map_or(exit::LINK, |c| c as u8);
                 (code, anyhow::anyhow!("{what} (see their messages above)"))
             }
         };

@@ -318,9 +318,10 @@ fn a_full_disk_in_a_pil_child_is_exit_3_not_a_peer_failure() {
     let (status, err) = finish(child, Duration::from_secs(120));
     let _ = Command::new("umount").arg(&disk).status();
     let _ = std::fs::remove_dir_all(&disk);
-    // Whichever child met the full disk first decides, and it is an I/O failure (3), not a
-    // link failure (4); the other was stopped (143) or met the full disk too (3).
+    // The child that met the full disk decides with its I/O failure (3), not a link failure
+    // (4): the other was stopped (143), met the full disk too (3), or saw its peer gone first
+    // (4, its reaction: both can end within one poll of dfac pil).
     assert_eq!(status.code(), Some(3), "{err}");
     assert!(err.contains("No space left on device"), "{err}");
-    assert!(!err.contains("exit 4"), "{err}");
+    assert!(err.contains("exit 3"), "{err}");
 }
