@@ -64,7 +64,9 @@ pub struct Metrics {
     pub drag_mn: [f64; 3],
     /// Largest along-track drag of the run (what the ITA must produce), mN.
     pub peak_drag_mn: f64,
-    /// Share of the frames whose ITA demand exceeded the ITA maximum (saturation).
+    /// Share of the frames whose ITA demand was outside the ITA's range, either end (the
+    /// DFAC's saturation counter: above the maximum at low altitude and high activity, below
+    /// the minimum high up at low activity).
     pub ita_saturation_share: f64,
 }
 
@@ -126,7 +128,9 @@ impl Metrics {
             cells,
             drag_mn: [s.drag.mean_mn, s.drag.min_mn, s.drag.max_mn],
             peak_drag_mn: s.envelope.run_peak_drag_n * 1e3,
-            ita_saturation_share: s.envelope.above_share(),
+            ita_saturation_share: s.dfac_counters.map_or(s.envelope.above_share(), |c| {
+                f64::from(c.ita_saturated) / s.frames.max(1) as f64
+            }),
         }
     }
 
