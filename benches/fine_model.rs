@@ -21,6 +21,7 @@ fn cmd(i: u64) -> CommandFrame {
         mta_thrust: [0.1e-3; N_MTA],
         mode: mode::OPEN_LOOP,
         health: 0,
+        mtq_dipole: [0.0; 3],
     }
 }
 

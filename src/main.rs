@@ -49,6 +49,10 @@ struct ScenarioArgs {
     /// F10.7 / Ap of the scenario.
     #[arg(long, value_name = "PRESET", value_parser = solar_preset)]
     solar: Option<SolarPreset>,
+    /// Attitude actuators: mta-design (the paper's MTAs, judged against TABLE 1) or as-flown
+    /// (magnetic torquers, judged against the as-flown table); overrides run.mode.
+    #[arg(long, value_name = "MODE")]
+    mode: Option<dfac::scenario::Mode>,
 }
 
 /// Wall-clock set-up of one PIL process (given by `dfac pil --wall-clock`).
@@ -386,6 +390,7 @@ fn load(args: &ScenarioArgs) -> Result<Scenario, Failure> {
         duration_s: args.duration,
         seed: args.seed,
         solar: args.solar,
+        mode: args.mode,
     };
     let text = match &args.scenario {
         Some(p) => Some((
@@ -415,6 +420,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     duration: None,
                     seed: None,
                     solar: None,
+                    mode: None,
                 })?;
                 say_raw!("{}", s.to_toml());
             } else if print_default {
@@ -827,7 +833,8 @@ fn simulate(
         return Err(Failure(
             1,
             anyhow::anyhow!(
-                "TABLE 1 not met: {} failing cells{cause} (see report.md)",
+                "{} not met: {} failing cells{cause} (see report.md)",
+                summary.requirements.name(),
                 summary.table1_failures
             ),
         ));
@@ -873,6 +880,9 @@ fn pil(
     }
     if let Some(s) = scenario.solar {
         common.extend(["--solar".into(), s.name().to_string()]);
+    }
+    if let Some(m) = scenario.mode {
+        common.extend(["--mode".into(), m.name().to_string()]);
     }
     // Wall clock: one epoch on CLOCK_MONOTONIC for both (the clock is host-wide).
     let epoch = dfac_ipc::transport::mono_ns()
@@ -1003,7 +1013,7 @@ fn pil(
         _ => Err(Failure(
             1,
             anyhow::anyhow!(
-                "TABLE 1 not met (see {})",
+                "requirements not met (see {})",
                 out_dir.join("report.md").display()
             ),
         )),

@@ -39,6 +39,7 @@ fn inputs<'a>(
         config: &scn.report,
         plant: &scn.plant,
         handover_s: a.enabled.then_some(a.handover_s),
+        requirements: scn.run.mode.requirements(),
     };
     let input = dfac_report::Run {
         frames: run.frames,

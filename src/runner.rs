@@ -266,7 +266,7 @@ fn plant_loop(
 ) -> anyhow::Result<LoopOut> {
     let n = scn.frames();
     let mut columns = Columns::with_capacity(n as usize);
-    let mut hashes = Hashes::default();
+    let mut hashes = Hashes::for_mode(scn.run.mode);
     let mut csv = match opts.telemetry_every {
         0 => None,
         every => Some(

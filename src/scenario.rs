@@ -47,6 +47,16 @@ pub struct DfacScenario {
     pub nominal: NominalScenario,
     /// Start-up on fast attitude loops and the handover to the sets above.
     pub acquisition: AcquisitionScenario,
+    /// The as-flown magnetic attitude law's tuning (used only with `run.mode = "as-flown"`).
+    pub magnetic: MagneticScenario,
+}
+
+/// `[dfac.magnetic]`: the as-flown law (`dfac_tasks::magnetic`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MagneticScenario {
+    /// Largest angular acceleration the attitude law may demand per axis, urad/s^2.
+    pub max_attitude_accel_urad_s2: f64,
 }
 
 /// The spacecraft as the flight software knows it (`[dfac.nominal]`): design values, which the
@@ -106,6 +116,47 @@ pub struct RunConfig {
     pub duration_s: f64,
     /// Seed of every random stream.
     pub seed: u64,
+    /// Attitude actuators: the paper's MTA design or the magnetic torquers as flown.
+    pub mode: Mode,
+}
+
+/// `run.mode`: which spacecraft flies, and which requirements table judges it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The paper's design: ITA along track, eight MTAs for lateral force and torque, judged
+    /// against TABLE 1.
+    #[default]
+    MtaDesign,
+    /// As flown 2009-2013 (paper III.C): ITA along track, three magnetic torquers for attitude,
+    /// no MTAs (lateral COM motion free), judged against the as-flown table.
+    AsFlown,
+}
+
+impl Mode {
+    /// The plant's attitude actuators for this mode.
+    pub fn actuators(self) -> dfac_sim::config::AttitudeActuators {
+        match self {
+            Mode::MtaDesign => dfac_sim::config::AttitudeActuators::Mta,
+            Mode::AsFlown => dfac_sim::config::AttitudeActuators::Torquers,
+        }
+    }
+
+    /// The requirements table a run of this mode is judged against.
+    pub fn requirements(self) -> dfac_report::table1::Requirements {
+        match self {
+            Mode::MtaDesign => dfac_report::table1::Requirements::Table1,
+            Mode::AsFlown => dfac_report::table1::Requirements::AsFlown,
+        }
+    }
+
+    /// The name used in scenario files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::MtaDesign => "mta-design",
+            Mode::AsFlown => "as-flown",
+        }
+    }
 }
 
 /// Spectral analysis of the results (`[report]`).
@@ -160,6 +211,8 @@ pub struct Overrides {
     pub seed: Option<u64>,
     /// `--solar`.
     pub solar: Option<SolarPreset>,
+    /// `--mode`.
+    pub mode: Option<Mode>,
 }
 
 /// A closed range check that names the key.
@@ -224,6 +277,10 @@ impl Scenario {
         if let Some(seed) = overrides.seed {
             s.run.seed = seed;
         }
+        if let Some(mode) = overrides.mode {
+            s.run.mode = mode;
+        }
+        s.plant.attitude_actuators = s.run.mode.actuators();
         if let Some(solar) = overrides.solar {
             // A preset on the command line means that preset's activity, whatever the file says.
             let a = &mut s.plant.atmosphere;
@@ -335,6 +392,12 @@ impl Scenario {
         range("mta_arm_m", nom.mta_arm_m, 0.01, 10.0)?;
         range("mta_radius_m", nom.mta_radius_m, 0.01, 10.0)?;
         range("mta_cant_deg", nom.mta_cant_deg, 1.0, 89.0)?;
+        self::range(
+            "dfac.magnetic.max_attitude_accel_urad_s2",
+            d.magnetic.max_attitude_accel_urad_s2,
+            1e-3,
+            1e4,
+        )?;
         for (k, v) in nom.mta_scale_factors.iter().enumerate() {
             range(&format!("mta_scale_factors[{k}]"), *v, 0.5, 1.5)?;
         }
@@ -388,6 +451,13 @@ impl Scenario {
                 ],
                 ita_slew: p.ita.slew_mn_s * 1e-3,
                 ita_resolution: p.ita.resolution_un * 1e-6,
+                torquers: (self.run.mode == Mode::AsFlown).then_some(
+                    dfac_tasks::magnetic::TorquerLimits {
+                        max_dipole: p.torquers.max_dipole_am2,
+                        resolution: p.torquers.resolution_am2,
+                        max_accel: d.magnetic.max_attitude_accel_urad_s2 * 1e-6,
+                    },
+                ),
             },
         };
         dfac_tasks::DfacTasks::new(&c).map_err(|e| ScenarioError::Dfac(e.to_string()))?;

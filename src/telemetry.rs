@@ -20,22 +20,41 @@ drag_x_n,drag_y_n,drag_z_n,density_kg_m3,altitude_m,\
 ita_cmd_n,ita_actual_n,mta_actual_sum_n,\
 grad_lin_x_m_s2,grad_lin_y_m_s2,grad_lin_z_m_s2,\
 grad_ang_x_rad_s2,grad_ang_y_rad_s2,grad_ang_z_rad_s2,\
-sensor_valid,stu_unit,mode,health";
+sensor_valid,stu_unit,mode,health,\
+mtq_x_am2,mtq_y_am2,mtq_z_am2,field_x_t,field_y_t,field_z_t,r_x_m,r_y_m,r_z_m";
 
 /// Columns kept for the report (the report's input, so they live in `dfac-report`).
 pub use dfac_report::Columns;
 
 /// Streaming hashes of the command stream and of the sensor + truth streams.
+///
+/// The command hash covers what the mode commands: in the MTA design the frame's first
+/// [`dfac_ipc::COMMAND_MTA_BYTES`] bytes (the whole frame before the torquers were added, so
+/// its blessed hash still compares), as flown the whole frame with the torquer dipoles.
 #[derive(Clone, Debug, Default)]
 pub struct Hashes {
     commands: Sha256,
     telemetry: Sha256,
+    torquers: bool,
 }
 
 impl Hashes {
+    /// Hashes for a run of `mode`.
+    pub fn for_mode(mode: crate::scenario::Mode) -> Self {
+        Self {
+            torquers: mode == crate::scenario::Mode::AsFlown,
+            ..Self::default()
+        }
+    }
+
     /// Add one command frame.
     pub fn command(&mut self, c: &CommandFrame) {
-        self.commands.update(c.as_bytes());
+        let bytes = c.as_bytes();
+        self.commands.update(if self.torquers {
+            bytes
+        } else {
+            &bytes[..dfac_ipc::COMMAND_MTA_BYTES]
+        });
     }
 
     /// Add one sensor and truth frame pair.
@@ -101,7 +120,13 @@ impl CsvWriter {
         {
             write!(o, ",{v:e}")?;
         }
-        writeln!(o, ",{},{},{},{}", s.valid, s.stu_unit, c.mode, c.health)
+        write!(o, ",{},{},{},{}", s.valid, s.stu_unit, c.mode, c.health)?;
+        // As flown: the torquers' dipole and the field (zero in the MTA design), and the
+        // J2000 position (where in the orbit).
+        for v in t.mtq_actual.iter().chain(&t.field_body).chain(&t.position) {
+            write!(o, ",{v:e}")?;
+        }
+        writeln!(o)
     }
 
     /// Flush to disk.

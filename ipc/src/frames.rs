@@ -19,6 +19,9 @@ pub mod sensor_valid {
     pub const GPS: u32 = 1 << 2;
     /// The active star tracker delivered a quaternion (eq. 11).
     pub const STU: u32 = 1 << 3;
+    /// The magnetometer delivered a field vector (as-flown mode only: it comes with the
+    /// magnetic torquers).
+    pub const MAGNETOMETER: u32 = 1 << 4;
 }
 
 /// What the plant's sensors deliver at `t_i` (paper eq. 9-12).
@@ -45,6 +48,8 @@ pub struct SensorFrame {
     pub gps_time: f64,
     /// Star tracker quaternion Q_S (body to J2000), scalar first `[w, x, y, z]`.
     pub stu_quaternion: [f64; 4],
+    /// Magnetometer: the Earth's field, body axes, T (zero unless [`sensor_valid::MAGNETOMETER`]).
+    pub magnetometer: [f64; 3],
 }
 
 /// Controller modes carried in [`CommandFrame::mode`].
@@ -76,7 +81,15 @@ pub struct CommandFrame {
     pub mode: u32,
     /// Health flags raised by the controller in this frame (bit set, defined by `tasks`).
     pub health: u32,
+    /// Magnetic torquer dipole commands along body x, y, z, A m^2 (as-flown mode; zero in the
+    /// MTA design). Last, so the first [`COMMAND_MTA_BYTES`] bytes are the MTA design's frame.
+    pub mtq_dipole: [f64; 3],
 }
+
+/// Length of the part of a [`CommandFrame`] that the MTA design commands: the whole frame
+/// before the torquers were added. The MTA design's command hash covers these bytes only, so
+/// it is comparable across that change (`dfac::telemetry::Hashes`).
+pub const COMMAND_MTA_BYTES: usize = 8 + 8 + 8 + 8 * N_MTA + 4 + 4;
 
 /// Wire metadata of a frame in flight, carried as the iceoryx2 user header (outside the
 /// payload, so command hashes and replay logs never see it). Times are `CLOCK_MONOTONIC`
@@ -135,6 +148,11 @@ pub struct TruthFrame {
     pub ita_actual: f64,
     /// Thrusts the MTAs actually delivered over the past frame, N.
     pub mta_actual: [f64; N_MTA],
+    /// Dipole the torquers actually produced over the past frame (saturation, quantisation,
+    /// residual magnetisation), body axes, A m^2; zero in the MTA design.
+    pub mtq_actual: [f64; 3],
+    /// The Earth's field at t_i, body axes, T (IGRF; what the magnetometer measures).
+    pub field_body: [f64; 3],
 }
 
 /// Byte views of the frames, for hashing and binary logs: a thin safe layer over the
@@ -163,12 +181,12 @@ macro_rules! frame {
     };
 }
 
-frame!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32);
-frame!(CommandFrame, 8 + 8 + 8 + 8 * N_MTA + 4 + 4);
+frame!(SensorFrame, 8 + 8 + 4 + 4 + 24 * 4 + 8 + 32 + 24);
+frame!(CommandFrame, COMMAND_MTA_BYTES + 24);
 frame!(Stamp, 16);
 frame!(
     TruthFrame,
-    8 + 8 + 24 + 24 + 32 + 24 * 8 + 8 * 4 + 8 * N_MTA
+    8 + 8 + 24 + 24 + 32 + 24 * 8 + 8 * 4 + 8 * N_MTA + 24 + 24
 );
 
 #[cfg(test)]
@@ -212,6 +230,7 @@ mod tests {
             mta_thrust: core::array::from_fn(|k| k as f64),
             mode: mode::DFAC,
             health: 0xdead_beef,
+            mtq_dipole: [0.0; 3],
         };
         let mut want = [0u8; core::mem::size_of::<CommandFrame>()];
         let mut at = 0;

@@ -57,8 +57,13 @@ mod tests {
     #[test]
     fn this_build_and_the_text_fingerprinted_build_of_the_same_frames_are_the_same_frames() {
         assert!(super::same_frames(super::FRAMES_FINGERPRINT.as_bytes()));
-        // frames.rs at 3f9a5b2 .. b4bf35c: every replay log v3 written before this fingerprint.
-        assert!(super::same_frames(b"b349bb7d967cb657"));
+        // frames.rs at 3f9a5b2 .. b4bf35c (every replay log v3 written before this
+        // fingerprint): read while the layout was theirs (47306387441af918); the torquer and
+        // magnetometer fields of issue 11 changed it, so those logs are now refused.
+        assert_eq!(
+            super::same_frames(b"b349bb7d967cb657"),
+            super::FRAMES_FINGERPRINT == "47306387441af918"
+        );
         assert!(!super::same_frames(b"0000000000000000"));
         assert!(!super::same_frames(b""));
     }

@@ -62,7 +62,7 @@ fn lockstep_exchange_is_exact_and_in_order() {
 /// different frame definitions would have (the real name carries a hash of frames.rs).
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
-struct OtherSensorFrame([u64; 20]);
+struct OtherSensorFrame([u64; 23]);
 
 // SAFETY: plain u64 array, no pointers.
 unsafe impl iceoryx2::prelude::ZeroCopySend for OtherSensorFrame {

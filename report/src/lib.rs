@@ -43,7 +43,7 @@ pub use config::ReportConfig;
 use lowpass::LowPassRms;
 use psd::{Psd, Welch, WelchConfig};
 use svg::{MaskShape, Plot, Series};
-use table1::{Cell, Variable};
+use table1::{Cell, Requirements, Variable};
 
 const FS: f64 = 1.0 / dfac_ipc::FRAME_PERIOD_S;
 const AXES: [&str; 3] = ["x", "y", "z"];
@@ -71,6 +71,8 @@ pub struct Setup<'a> {
     /// The scheduled handover, s, when the scenario has an acquisition: the start-up's length
     /// for a plant without the DFAC's counters (a PIL plant).
     pub handover_s: Option<f64>,
+    /// The requirements table of the scenario's mode.
+    pub requirements: Requirements,
 }
 
 /// What the report reads of a run. `L` is the plant's view of a PIL link: the report only
@@ -153,6 +155,8 @@ pub struct Summary<L> {
     pub tool: String,
     /// `open_loop` or `closed_loop`.
     pub mode: &'static str,
+    /// The requirements table the cells were judged against.
+    pub requirements: Requirements,
     /// Scenario name.
     pub scenario: String,
     /// Run seed.
@@ -232,6 +236,7 @@ fn write_psd_csv(
 
 struct Figures<'a> {
     out: &'a Path,
+    requirements: Requirements,
     /// None: a summary only; no figure or CSV is rendered (a campaign's run that is not kept).
     write: Option<WriteFile>,
     files: Vec<String>,
@@ -269,9 +274,9 @@ impl Figures<'_> {
             ));
         }
         let freqs = &psds[0].freqs;
-        let (mx, my) = var.mask(FS, freqs[1]);
+        let (mx, my) = self.requirements.mask(var, FS, freqs[1]);
         plot.push(Series::mask(
-            format!("TABLE 1 {}", var.name()),
+            format!("{} {}", self.requirements.name(), var.name()),
             mx,
             my.iter().map(|b| b * 1e6).collect(),
             MaskShape::Stepped,
@@ -340,6 +345,7 @@ pub fn analyse<L: Clone + Serialize>(
     let c = &run.columns;
     let mut figs = Figures {
         out,
+        requirements: scn.requirements,
         write,
         files: vec!["scenario.toml".into()],
     };
@@ -448,7 +454,7 @@ pub fn analyse<L: Clone + Serialize>(
             let p0 = welch_f0.psd(span).context("F0 Welch PSD")?;
             segments_f0 = p0.segments;
             let rms = lowpass.rms(span, table1::F1_LO).context("F0 RMS")?;
-            table.extend(table1::judge(var, k, &p, &p0, FS, rms));
+            table.extend(table1::judge(scn.requirements, var, k, &p, &p0, FS, rms));
             psds.push(p);
         }
         figs.three_axis(fig, title, var.unit(), var.name(), var, &psds)?;
@@ -475,6 +481,7 @@ pub fn analyse<L: Clone + Serialize>(
     let summary = Summary {
         tool: scn.tool.to_string(),
         mode,
+        requirements: scn.requirements,
         scenario: scn.name.to_string(),
         seed: scn.seed,
         solar: scn.plant.atmosphere.activity_name(),
@@ -619,7 +626,8 @@ pub fn markdown<L>(s: &Summary<L>) -> String {
     } else {
         let _ = writeln!(
             m,
-            "TABLE 1: **{}** ({} failing cells of {}).\n",
+            "Judged against {}: **{}** ({} failing cells of {}).\n",
+            s.requirements.describe(),
             if s.table1_pass { "met" } else { "NOT met" },
             s.table1_failures,
             s.table1.len()
@@ -639,7 +647,8 @@ pub fn markdown<L>(s: &Summary<L>) -> String {
     }
     let _ = writeln!(
         m,
-        "## TABLE 1 (root PSD max per band; F0 RMS in brackets)\n"
+        "## {} (root PSD max per band; F0 RMS in brackets)\n",
+        s.requirements.name()
     );
     let _ = writeln!(
         m,
@@ -685,7 +694,8 @@ pub fn terminal_table<L>(s: &Summary<L>) -> String {
     let mut m = String::new();
     let _ = writeln!(
         m,
-        "  TABLE 1 {} ({} failing cells of {}); worst margin per variable and band [dB]:",
+        "  {} {} ({} failing cells of {}); worst margin per variable and band [dB]:",
+        s.requirements.name(),
         if s.table1_pass { "MET" } else { "NOT MET" },
         s.table1_failures,
         s.table1.len()

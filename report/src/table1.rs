@@ -124,6 +124,101 @@ impl Variable {
     }
 }
 
+/// The requirements table a run is judged against: the paper's TABLE 1 (the MTA design), or
+/// the as-flown table (magnetic attitude control: paper III.C says the requirements were
+/// relaxed and the lateral COM motion left free, without giving the relaxed values).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Requirements {
+    /// TABLE 1 of the paper.
+    #[default]
+    Table1,
+    /// As flown (ITA and magnetic torquers). No public source gives the flown DFACS's relaxed
+    /// values, so these are assumptions (README, "As flown"): the a rows of the lateral axes
+    /// are dropped (no lateral drag-free control); every MBW (F1) and F2 row is TABLE 1's, the
+    /// gradiometer's measurement needs being unchanged; the F0 rows of the attitude variables
+    /// are relaxed ([`Requirements::bound`]) because the torque along the field is unavailable
+    /// for part of each orbit and the attitude drifts there under the disturbance torques.
+    AsFlown,
+}
+
+impl Requirements {
+    /// Name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Requirements::Table1 => "TABLE 1",
+            Requirements::AsFlown => "as-flown table",
+        }
+    }
+
+    /// One-line description for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Requirements::Table1 => "TABLE 1 of the paper (the MTA design)",
+            Requirements::AsFlown => {
+                "the as-flown table (ITA and magnetic torquers; lateral a rows dropped, F0 attitude rows relaxed: assumptions, README \"As flown\")"
+            }
+        }
+    }
+
+    /// Root-PSD bound in SI units of `variable` on `axis` (0..3) in `band`; `None` = not
+    /// required.
+    pub fn bound(self, variable: Variable, axis: usize, band: Band) -> Option<f64> {
+        match self {
+            Requirements::Table1 => variable.bound(band),
+            Requirements::AsFlown => match (variable, band) {
+                (Variable::A, _) if axis != 0 => None,
+                (Variable::OmegaDot, Band::F0) => Some(AS_FLOWN_F0.omega_dot.0),
+                (Variable::DeltaOmega, Band::F0) => Some(AS_FLOWN_F0.delta_omega.0),
+                (Variable::Q, Band::F0) => Some(AS_FLOWN_F0.q.0),
+                _ => variable.bound(band),
+            },
+        }
+    }
+
+    /// F0 RMS bound, SI units (`None` where the variable-axis is not required).
+    pub fn rms_bound_f0(self, variable: Variable, axis: usize) -> Option<f64> {
+        match self {
+            Requirements::Table1 => Some(variable.rms_bound_f0()),
+            Requirements::AsFlown => match variable {
+                Variable::A if axis != 0 => None,
+                Variable::A => Some(variable.rms_bound_f0()),
+                Variable::OmegaDot => Some(AS_FLOWN_F0.omega_dot.1),
+                Variable::DeltaOmega => Some(AS_FLOWN_F0.delta_omega.1),
+                Variable::Q => Some(AS_FLOWN_F0.q.1),
+            },
+        }
+    }
+
+    /// The mask of `variable` as (frequency, bound) steps for plots (axis 0's bounds).
+    pub fn mask(self, variable: Variable, fs: f64, f_min: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut xs = Vec::new();
+        let mut ys = Vec::new();
+        for band in [Band::F0, Band::F1, Band::F2] {
+            if let Some(b) = self.bound(variable, 0, band) {
+                let (lo, hi) = band.range(fs);
+                xs.extend([lo.max(f_min), hi]);
+                ys.extend([b, b]);
+            }
+        }
+        (xs, ys)
+    }
+}
+
+/// F0 rows of the as-flown table: (root-PSD bound, RMS bound), SI units.
+struct AsFlownF0 {
+    omega_dot: (f64, f64),
+    delta_omega: (f64, f64),
+    q: (f64, f64),
+}
+
+/// The as-flown F0 relaxation (assumptions; see [`Requirements::AsFlown`] and README).
+const AS_FLOWN_F0: AsFlownF0 = AsFlownF0 {
+    omega_dot: (70e-6, 1e-6),
+    delta_omega: (700e-6, 10e-6),
+    q: (26_000e-6, 370e-6),
+};
+
 /// One judged cell of TABLE 1.
 #[derive(Clone, Debug, Serialize)]
 pub struct Cell {
@@ -157,6 +252,7 @@ pub struct Cell {
 /// analysed span ([`super::lowpass`]), not from Welch bins: a Welch estimate removes each
 /// segment's mean and, with segments shorter than the orbit, most of the orbital line with it.
 pub fn judge(
+    requirements: Requirements,
     variable: Variable,
     axis: usize,
     psd: &Psd,
@@ -166,7 +262,7 @@ pub fn judge(
 ) -> Vec<Cell> {
     let mut cells = Vec::new();
     for band in [Band::F0, Band::F1, Band::F2] {
-        let Some(bound) = variable.bound(band) else {
+        let Some(bound) = requirements.bound(variable, axis, band) else {
             continue;
         };
         let (lo, hi) = band.range(fs);
@@ -174,10 +270,13 @@ pub fn judge(
         let Some((at_hz, measured)) = spectrum.band_max_root(lo, hi) else {
             continue;
         };
-        let rms = (band == Band::F0).then(|| {
-            let b = variable.rms_bound_f0();
-            (f0_rms, b, f0_rms <= b)
-        });
+        let rms = if band == Band::F0 {
+            requirements
+                .rms_bound_f0(variable, axis)
+                .map(|b| (f0_rms, b, f0_rms <= b))
+        } else {
+            None
+        };
         cells.push(Cell {
             variable,
             axis,

@@ -36,6 +36,7 @@ fn main() {
             }),
             mode: mode::OPEN_LOOP,
             health: 0,
+            mtq_dipole: [0.0; 3],
         };
         let (s, t) = p.step(&c);
         if hash {

@@ -391,3 +391,55 @@ mod tests {
         assert!(sv.iter().all(|&s| s > 1e-3 * sv.max()), "{sv}");
     }
 }
+
+/// Three magnetic torquers along body x, y, z (as-flown mode): each rod's dipole is its
+/// command saturated at the range and quantised to the resolution, plus a constant residual
+/// magnetisation. Their torque is m x B (the plant computes it with the field of each RK stage).
+#[derive(Clone, Debug)]
+pub struct Torquers {
+    max: f64,
+    resolution: f64,
+    residual: [f64; 3],
+}
+
+impl Torquers {
+    /// From scenario parameters; the residual of rod k from the stream `mtq.<k>.residual`.
+    pub fn new(cfg: &crate::config::TorquerConfig, streams: &Streams) -> Self {
+        let residual = core::array::from_fn(|k| {
+            let u = streams.uniform(&format!("mtq.{k}.residual"));
+            cfg.residual_fraction * cfg.max_dipole_am2 * (2.0 * u - 1.0)
+        });
+        Self {
+            max: cfg.max_dipole_am2,
+            resolution: cfg.resolution_am2,
+            residual,
+        }
+    }
+
+    /// The residual dipole of each rod, A m^2.
+    pub fn residual(&self) -> [f64; 3] {
+        self.residual
+    }
+
+    /// The dipole the rods produce for command `u` (A m^2): a non-finite command is a zero
+    /// current (the rod keeps only its residual).
+    pub fn deliver(&self, u: &[f64; 3]) -> Vector3<f64> {
+        Vector3::from(core::array::from_fn::<f64, 3, _>(|k| {
+            let c = if u[k].is_finite() {
+                u[k].clamp(-self.max, self.max)
+            } else {
+                0.0
+            };
+            let c = if self.resolution > 0.0 {
+                let r = self.resolution;
+                (c / r)
+                    .round()
+                    .clamp((-self.max / r).ceil(), (self.max / r).floor())
+                    * r
+            } else {
+                c
+            };
+            c + self.residual[k]
+        }))
+    }
+}

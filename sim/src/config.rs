@@ -28,6 +28,48 @@ pub struct PlantConfig {
     pub gps: GpsConfig,
     pub star_tracker: StarTrackerConfig,
     pub integrator: IntegratorConfig,
+    pub torquers: TorquerConfig,
+    pub magnetometer: MagnetometerConfig,
+    /// Which attitude actuators are fitted. Not a `[plant]` key: the scenario's `run.mode`
+    /// sets it, so the plant and the flight software cannot disagree.
+    #[serde(skip)]
+    pub attitude_actuators: AttitudeActuators,
+}
+
+/// The attitude actuators fitted to the plant.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AttitudeActuators {
+    /// The paper's design: eight micro-thrusters, no torquers, no magnetometer.
+    #[default]
+    Mta,
+    /// As flown (paper section III.C): three magnetic torquers and a magnetometer; no MTAs.
+    Torquers,
+}
+
+/// Three magnetic torquers along body x, y, z (as-flown mode).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TorquerConfig {
+    /// Linear dipole range of each rod, +-A m^2 (beyond it the command saturates), 1..10,000.
+    pub max_dipole_am2: f64,
+    /// Command resolution, A m^2 (0 = continuous), below the range.
+    pub resolution_am2: f64,
+    /// Residual magnetisation of each rod as a fraction of the range (0..0.1): a constant
+    /// dipole per rod, `fraction * max * u` with u uniform in [-1, 1] from `mtq.<k>.residual`.
+    pub residual_fraction: f64,
+}
+
+/// Three-axis magnetometer (as-flown mode): B_meas = (I + [e x]) B + bias + noise.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MagnetometerConfig {
+    /// White noise per axis, 1 sigma per sample, nT (0..10,000).
+    pub noise_nt: f64,
+    /// Random constant bias per axis, 1 sigma, nT (0..100,000).
+    pub bias_nt: f64,
+    /// Fixed misalignment per axis, 1 sigma, mrad (0..100).
+    pub misalignment_mrad: f64,
 }
 
 /// Initial orbit: near-circular, given by mean altitude, inclination and local time of the
@@ -463,6 +505,29 @@ impl PlantConfig {
             "plant.magnetic.update_interval_s",
             m.update_interval_s,
             true,
+        )?;
+        let q = &self.torquers;
+        range("plant.torquers.max_dipole_am2", q.max_dipole_am2, 1.0, 1e4)?;
+        range(
+            "plant.torquers.resolution_am2",
+            q.resolution_am2,
+            0.0,
+            q.max_dipole_am2,
+        )?;
+        range(
+            "plant.torquers.residual_fraction",
+            q.residual_fraction,
+            0.0,
+            0.1,
+        )?;
+        let g = &self.magnetometer;
+        range("plant.magnetometer.noise_nt", g.noise_nt, 0.0, 1e4)?;
+        range("plant.magnetometer.bias_nt", g.bias_nt, 0.0, 1e5)?;
+        range(
+            "plant.magnetometer.misalignment_mrad",
+            g.misalignment_mrad,
+            0.0,
+            100.0,
         )?;
         let s = &self.spacecraft;
         // Physical ranges, far around GOCE, so nothing accepted here overflows the dynamics.

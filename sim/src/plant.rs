@@ -2,16 +2,16 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::actuators::{Ita, Mta};
+use crate::actuators::{Ita, Mta, Torquers};
 use crate::aero::{drag_force, Atmosphere};
-use crate::config::{frames_of, PlantConfig};
+use crate::config::{frames_of, AttitudeActuators, PlantConfig};
 use crate::dynamics::{euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, State};
 use crate::earth::{geodetic, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR, WGS84_F};
 use crate::gravity::{gravity_gradient_torque, Gravity};
 use crate::magnetic::Igrf;
 use crate::noise::GaussMarkov;
 use crate::rng::Streams;
-use crate::sensors::{Gps, GpsFix, Gradiometer, StarTrackers};
+use crate::sensors::{Gps, GpsFix, Gradiometer, Magnetometer, StarTrackers};
 use crate::{SimError, EARTH_RATE};
 use dfac_ipc::{sensor_valid, CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S, N_MTA};
 
@@ -79,6 +79,13 @@ pub struct Plant {
     dipole: Vector3<f64>,
     ita: Ita,
     mta: Mta,
+    /// The MTAs are fitted (the paper's design); as flown they are not, and deliver nothing.
+    mta_fitted: bool,
+    /// As flown: the magnetic torquers and the magnetometer.
+    torquers: Option<Torquers>,
+    magnetometer: Option<Magnetometer>,
+    /// The dipole the torquers produced over the last frame (truth), A m^2.
+    mtq_last: Vector3<f64>,
     gradiometer: Gradiometer,
     gps: Gps,
     stus: StarTrackers,
@@ -109,6 +116,8 @@ struct FrameInputs {
     thrust_force: Vector3<f64>,
     thrust_torque: Vector3<f64>,
     density_mult: f64,
+    /// The torquers' dipole held over the frame (as flown), body axes, A m^2.
+    mtq: Option<Vector3<f64>>,
 }
 
 /// Frame means accumulated over the RK stages with the RK4 weights.
@@ -170,6 +179,12 @@ impl Plant {
             dipole: Vector3::from(cfg.magnetic.residual_dipole_am2),
             ita: Ita::new(&cfg.ita, &streams),
             mta: Mta::new(&cfg.mta, &streams),
+            mta_fitted: cfg.attitude_actuators == AttitudeActuators::Mta,
+            torquers: (cfg.attitude_actuators == AttitudeActuators::Torquers)
+                .then(|| Torquers::new(&cfg.torquers, &streams)),
+            magnetometer: (cfg.attitude_actuators == AttitudeActuators::Torquers)
+                .then(|| Magnetometer::new(&cfg.magnetometer, &streams)),
+            mtq_last: Vector3::zeros(),
             gradiometer: Gradiometer::new(&cfg.gradiometer, &streams),
             gps: Gps::new(&cfg.gps, &streams),
             stus: StarTrackers::new(&cfg.star_tracker, &streams),
@@ -392,9 +407,14 @@ impl Plant {
         means.a_lorf += rot * a_ng * wgt;
         means.drag_lorf += rot * f_drag * wgt;
         means.dist_torque += dist * wgt;
+        // The torquers' m x B is a control torque, not a disturbance (kept out of `dist`).
+        let torque = match &inp.mtq {
+            Some(m) => dist + inp.thrust_torque + m.cross(&(rbt * b_inertial)),
+            None => dist + inp.thrust_torque,
+        };
         Loads {
             accel: g + rb * a_ng,
-            torque: dist + inp.thrust_torque,
+            torque,
         }
     }
 
@@ -426,7 +446,14 @@ impl Plant {
         self.density_var.sample();
 
         let ita = self.ita.deliver(cmd.ita_thrust);
-        let mta = self.mta.deliver(&cmd.mta_thrust);
+        // Not fitted, the MTAs draw no noise and deliver nothing.
+        let mta = if self.mta_fitted {
+            self.mta.deliver(&cmd.mta_thrust)
+        } else {
+            [0.0; N_MTA]
+        };
+        let mtq = self.torquers.as_ref().map(|q| q.deliver(&cmd.mtq_dipole));
+        self.mtq_last = mtq.unwrap_or_else(Vector3::zeros);
         let mut thrust_force = ita * self.ita.thruster.direction;
         let mut thrust_torque = ita * self.ita.thruster.torque_per_newton();
         for (k, th) in self.mta.geometry.thrusters.iter().enumerate() {
@@ -438,6 +465,7 @@ impl Plant {
             thrust_force,
             thrust_torque,
             density_mult,
+            mtq,
         };
         let w0 = self.state.w;
         let mut means = Means::default();
@@ -488,6 +516,23 @@ impl Plant {
             }
             None => [0.0; 4],
         };
+        // As flown: the field in body axes (truth) and the magnetometer's reading of it. The
+        // MTA design has neither (its frames carry zeros, and its frame costs nothing more).
+        let mut field_body = Vector3::zeros();
+        let mut magnetometer = [0.0; 3];
+        if self.magnetometer.is_some() {
+            let b_inertial = if self.field.interval == 0 {
+                self.field_exact(t, &s.r)
+            } else {
+                self.field.at(t)
+            };
+            let rb: Matrix3<f64> = s.q.to_rotation_matrix().into_inner();
+            field_body = rb.transpose() * b_inertial;
+            if let Some(m) = self.magnetometer.as_mut() {
+                valid |= sensor_valid::MAGNETOMETER;
+                magnetometer = m.measure(&field_body);
+            }
+        }
         let sensors = SensorFrame {
             frame: i,
             time: t,
@@ -499,6 +544,7 @@ impl Plant {
             gps_velocity: self.last_fix.velocity,
             gps_time: self.last_fix.time,
             stu_quaternion,
+            magnetometer,
         };
 
         let r_o = lorf(&s.r, &s.v);
@@ -533,6 +579,8 @@ impl Plant {
             orbit_rate: w_o,
             ita_actual: ita,
             mta_actual: mta,
+            mtq_actual: self.mtq_last.into(),
+            field_body: field_body.into(),
         };
         (sensors, truth)
     }

@@ -29,6 +29,13 @@ impl Streams {
         h.update(name.as_bytes());
         Gauss(ChaCha8Rng::from_seed(h.finalize().into()))
     }
+
+    /// One sample uniform in [0, 1) from the stream called `name` (a constant of the run, e.g.
+    /// a residual magnetisation): the stream's first 53 bits.
+    pub fn uniform(&self, name: &str) -> f64 {
+        let mut g = self.gauss(name);
+        (rand::RngCore::next_u64(&mut g.0) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
 }
 
 /// Standard normal samples from one stream.

@@ -1,9 +1,10 @@
-//! Sensors of eq. 9-12: gradiometer, GPS and two cold-redundant star trackers.
+//! Sensors of eq. 9-12: gradiometer, GPS and two cold-redundant star trackers; and the
+//! as-flown mode's magnetometer.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::config::frames_of;
-use crate::config::{GpsConfig, GradiometerConfig, StarTrackerConfig};
+use crate::config::{GpsConfig, GradiometerConfig, MagnetometerConfig, StarTrackerConfig};
 use crate::noise::{GradiometerAxis, GradiometerSpec, White};
 use crate::rng::Streams;
 use dfac_ipc::FRAME_PERIOD_S;
@@ -208,5 +209,45 @@ impl StarTrackers {
             }
             _ => (0, Some(self.units[0].measure(q))),
         }
+    }
+}
+
+/// Three-axis magnetometer (as-flown mode): B_meas = (I + [e x]) B + bias + noise, all in body
+/// axes, with a fixed small misalignment e and a constant bias drawn per run.
+#[derive(Clone, Debug)]
+pub struct Magnetometer {
+    misalignment: Vector3<f64>,
+    bias: Vector3<f64>,
+    noise: [White; 3],
+}
+
+impl Magnetometer {
+    /// From scenario parameters (streams `mag.misalignment`, `mag.bias`, `mag.noise.<axis>`).
+    pub fn new(cfg: &MagnetometerConfig, streams: &Streams) -> Self {
+        let mut m = streams.gauss("mag.misalignment");
+        let misalignment =
+            Vector3::new(m.sample(), m.sample(), m.sample()) * cfg.misalignment_mrad * 1e-3;
+        let mut b = streams.gauss("mag.bias");
+        let bias = Vector3::new(b.sample(), b.sample(), b.sample()) * cfg.bias_nt * 1e-9;
+        Self {
+            misalignment,
+            bias,
+            noise: core::array::from_fn(|c| {
+                White::from_sigma(
+                    cfg.noise_nt * 1e-9,
+                    streams.gauss(&format!("mag.noise.{}", AXES[c])),
+                )
+            }),
+        }
+    }
+
+    /// The reading for the true field `b` (body axes, T).
+    pub fn measure(&mut self, b: &Vector3<f64>) -> [f64; 3] {
+        let n = Vector3::new(
+            self.noise[0].sample(),
+            self.noise[1].sample(),
+            self.noise[2].sample(),
+        );
+        (b + self.misalignment.cross(b) + self.bias + n).into()
     }
 }

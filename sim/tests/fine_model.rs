@@ -250,6 +250,7 @@ mod plant {
             mta_thrust: [0.0; N_MTA],
             mode: 0,
             health: 0,
+            mtq_dipole: [0.0; 3],
         }
     }
 
@@ -498,6 +499,7 @@ mod integrator {
                 mta_thrust: [0.2e-3, 0.0, 0.1e-3, 0.0, 0.0, 0.3e-3, 0.0, 0.1e-3],
                 mode: 0,
                 health: 0,
+                mtq_dipole: [0.0; 3],
             };
             let (_, ta) = a.step(&c);
             let (_, tb) = b.step(&c);

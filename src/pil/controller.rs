@@ -116,7 +116,7 @@ pub fn lockstep_controller(
     let mut wired = crate::flight::wire(&mut tasks);
     let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
     let mut bus = dfac_tasks::Bus::default();
-    let mut hashes = Hashes::default();
+    let mut hashes = Hashes::for_mode(scn.run.mode);
     let n = scn.frames();
     let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
     let mut stopped: Option<anyhow::Error> = None;
@@ -396,7 +396,7 @@ pub fn controller(
         return Err(e);
     }
     link.sensor_age = Distribution::of(&age);
-    let mut hashes = Hashes::default();
+    let mut hashes = Hashes::for_mode(scn.run.mode);
     for c in &commands {
         hashes.command(c);
     }

@@ -169,7 +169,7 @@ pub fn plant(
         });
     }
     files?;
-    let mut hashes = Hashes::default();
+    let mut hashes = Hashes::for_mode(scn.run.mode);
     let mut columns = Columns::with_capacity(frames.len());
     hashes.telemetry(&s0, &t0);
     for (s, c, t) in &frames {

@@ -24,6 +24,7 @@ use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 use crate::acquisition::{Acquisition, AcquisitionError, AcquisitionSets, Phase};
 use crate::allocation::{Allocation, AllocationError, Allocator, Demand};
 use crate::gains::{AttitudeGains, EigenvalueSets, GainError, Gains};
+use crate::magnetic::TorquerLimits;
 use crate::ml1::Ml1Axis;
 use crate::ml2::Ml2Axis;
 use crate::ml3::{lorf, Correction, Fix, Ml3Correction, Ml3Propagation, Pv};
@@ -60,6 +61,12 @@ pub mod health {
     pub const ACQUISITION: u32 = 1 << 12;
     /// Acquisition: the fine ML2 runs beside the fast loops, seeded with their bias estimate.
     pub const FINE_SHADOW: u32 = 1 << 13;
+    /// As flown: the magnetometer reading was rejected (non-finite, or outside 1 uT..1 mT).
+    pub const FIELD_REJECTED: u32 = 1 << 14;
+    /// As flown: the torquer dipole was scaled down to the rods' range.
+    pub const MTQ_SATURATED: u32 = 1 << 15;
+    /// As flown: no usable field for longer than the hold time: the torquers are off.
+    pub const MTQ_NO_FIELD: u32 = 1 << 16;
 }
 
 /// Nominal spacecraft and actuator data the flight software is built with.
@@ -89,6 +96,8 @@ pub struct Nominal {
     pub ita_slew: f64,
     /// ITA resolution, N (0 = continuous).
     pub ita_resolution: f64,
+    /// As flown: the magnetic torquers replace the MTAs (`None`: the paper's MTA design).
+    pub torquers: Option<TorquerLimits>,
 }
 
 /// Everything needed to build the DFAC.
@@ -156,6 +165,15 @@ pub struct Counters {
     /// Frames in acquisition mode (fast attitude loops in control), from frame 0.
     #[cfg_attr(feature = "serde", serde(default))]
     pub acquisition: u32,
+    /// As flown: magnetometer readings rejected.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub field_rejected: u32,
+    /// As flown: frames with the torquer dipole scaled to the range.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub mtq_saturated: u32,
+    /// As flown: frames with the torquers off for want of a field.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub mtq_no_field: u32,
 }
 
 // Plausibility limits of the measurements (far outside anything the plant produces).
@@ -167,6 +185,12 @@ const V_MIN: f64 = 6.0e3; // m/s
 const V_MAX: f64 = 9.0e3;
 /// GPS silence after which the reference is flagged as lost, frames (30 s at 10 Hz).
 const GPS_TIMEOUT_FRAMES: u64 = 300;
+/// Plausible magnetometer magnitudes, T (the field at LEO is 18-65 uT).
+const FIELD_MIN: f64 = 1e-6;
+const FIELD_MAX: f64 = 1e-3;
+/// How long the torquers keep using the last accepted field, frames (10 s: the field turns in
+/// body axes by ~1.3 deg in that time at twice the orbit rate).
+const FIELD_HOLD_FRAMES: u32 = 100;
 
 /// What a task returns when it cannot produce its output in this release (static text: no
 /// allocation). The executive counts it and applies the task's [`OnFault`] policy.
@@ -244,6 +268,8 @@ pub struct Measurements {
     pub grad_angular: Option<[f64; 3]>,
     /// Star-tracker attitude, J2000 to body.
     pub stu: Option<UnitQuaternion<f64>>,
+    /// As flown: the magnetometer's field, body axes, T.
+    pub field: Option<[f64; 3]>,
 }
 
 /// The LORF reference of this frame (ML3 propagation -> ML2, attitude law).
@@ -326,6 +352,8 @@ pub struct Bus {
     pub ita: ItaCommand,
     /// Allocation: MTA thrusts, N.
     pub mta: [f64; N_MTA],
+    /// Allocation (as flown): torquer dipoles, A m^2.
+    pub mtq: [f64; 3],
     /// Allocation: what was applied (`None` before the first frame's allocation).
     pub applied: Option<Applied>,
     /// Health flags of this frame, each task adding its own ([`health`]).
@@ -364,6 +392,8 @@ pub trait DfacTask {
 #[derive(Clone, Debug)]
 pub struct Hygiene {
     t: f64,
+    /// As flown: the magnetometer is read.
+    magnetic: bool,
     last_gps_frame: Option<u64>,
     stu_unit: Option<u32>,
     counters: Counters,
@@ -435,6 +465,23 @@ impl DfacTask for Hygiene {
         } else {
             None
         };
+        // The field only matters to the torquers: the MTA design ignores the magnetometer (its
+        // frames carry none), so its commands and health do not depend on it.
+        let field = if self.magnetic && s.valid & sensor_valid::MAGNETOMETER != 0 {
+            let b = s.magnetometer;
+            let n2 = b.iter().map(|x| x * x).sum::<f64>();
+            if b.iter().all(|x| x.is_finite())
+                && (FIELD_MIN * FIELD_MIN..=FIELD_MAX * FIELD_MAX).contains(&n2)
+            {
+                Some(b)
+            } else {
+                health |= health::FIELD_REJECTED;
+                self.counters.field_rejected += 1;
+                None
+            }
+        } else {
+            None
+        };
         if stu.is_none() {
             health |= health::STU_MISSING;
             self.counters.stu_missing += 1;
@@ -453,6 +500,7 @@ impl DfacTask for Hygiene {
             grad_linear,
             grad_angular,
             stu,
+            field,
         };
         bus.health = health;
         Ok(())
@@ -716,10 +764,67 @@ pub struct AllocationTask {
     nominal: Nominal,
     alloc: Allocator,
     counters: Counters,
+    /// As flown: the last accepted field and the frames since it was measured.
+    field: Option<([f64; 3], u32)>,
+}
+
+impl AllocationTask {
+    /// As flown: the attitude law's demand (eq. 26, on ML2's estimates) fitted in the plane
+    /// normal to the measured field, closest in angular acceleration
+    /// ([`crate::magnetic::command`]); no lateral force (the lateral COM motion is free) and no
+    /// angular drag-free cancellation: the torquers cannot follow the MBW disturbance along the
+    /// field, and what they cannot give would leak into the other axes. The disturbance torques
+    /// are ML2's drift state, which sees the true angular acceleration, so the aerodynamic
+    /// weathercock torque of the aft centre of pressure is part of the plant the loop rides on,
+    /// not an input it cancels at 10 Hz; along the field, where no dipole acts, it is what holds
+    /// the attitude.
+    fn magnetic(&mut self, lim: TorquerLimits, bus: &mut Bus) {
+        let n = self.nominal;
+        let b_t = n.b_ita;
+        let (c_q, u_t) = (bus.c_q, bus.ita.thrust);
+        // The attitude law's demand, limited per axis: an error the field lets no dipole correct
+        // at this instant would otherwise grow a demand that the fit spreads over the other
+        // axes (along J B).
+        let cmax = lim.max_accel;
+        let tau =
+            core::array::from_fn(|c| c_q[c].clamp(-cmax, cmax) * n.inertia[c] - b_t[3 + c] * u_t);
+        self.field = match (bus.measurements.field, self.field) {
+            (Some(b), _) => Some((b, 0)),
+            (None, Some((b, age))) if age < FIELD_HOLD_FRAMES => Some((b, age + 1)),
+            _ => None,
+        };
+        let cmd = match self.field {
+            Some((b, _)) => crate::magnetic::command(&tau, &n.inertia, &b, &lim),
+            None => {
+                bus.health |= health::MTQ_NO_FIELD;
+                self.counters.mtq_no_field += 1;
+                crate::magnetic::MagneticCommand::default()
+            }
+        };
+        if cmd.scale < 1.0 {
+            bus.health |= health::MTQ_SATURATED;
+            self.counters.mtq_saturated += 1;
+        }
+        let linear = core::array::from_fn(|c| b_t[c] * u_t / n.mass);
+        let angular: [f64; 3] =
+            core::array::from_fn(|c| (cmd.torque[c] + b_t[3 + c] * u_t) / n.inertia[c]);
+        bus.applied = Some(Applied {
+            linear,
+            angular,
+            attitude: angular,
+            kin: bus.attitude.kin,
+        });
+        bus.mta = [0.0; N_MTA];
+        bus.mtq = cmd.dipole;
+    }
 }
 
 impl DfacTask for AllocationTask {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        if let Some(lim) = self.nominal.torquers {
+            self.magnetic(lim, bus);
+            return Ok(());
+        }
         let n = self.nominal;
         let b_t = n.b_ita;
         let (d_lin, d_ang, c_q, u_t) = (bus.d_linear, bus.d_angular, bus.c_q, bus.ita.thrust);
@@ -796,8 +901,11 @@ impl DfacTask for OutputTask {
             mta_thrust: bus.mta,
             mode,
             health,
+            mtq_dipole: bus.mtq,
         };
-        let finite = cmd.ita_thrust.is_finite() && cmd.mta_thrust.iter().all(|x| x.is_finite());
+        let finite = cmd.ita_thrust.is_finite()
+            && cmd.mta_thrust.iter().all(|x| x.is_finite())
+            && cmd.mtq_dipole.iter().all(|x| x.is_finite());
         if finite {
             self.last_good = cmd;
         }
@@ -813,7 +921,7 @@ impl DfacTask for OutputTask {
 
 /// The safe-mode command for frame `frame` at `time`: the ITA holds its last good thrust
 /// (the drag is still there: switching it off would decay the orbit), the MTAs are zero (no
-/// attitude control without measurements).
+/// attitude control without measurements; as flown, the torquers are off).
 pub fn safe_command(last_good: &CommandFrame, frame: u64, time: f64) -> CommandFrame {
     CommandFrame {
         frame,
@@ -822,6 +930,7 @@ pub fn safe_command(last_good: &CommandFrame, frame: u64, time: f64) -> CommandF
         mta_thrust: [0.0; N_MTA],
         mode: mode::SAFE,
         health: 0,
+        mtq_dipole: [0.0; 3],
     }
 }
 
@@ -870,6 +979,16 @@ impl DfacTasks {
             });
         }
         positive("ita_slew", n.ita_slew)?;
+        if let Some(q) = n.torquers {
+            positive("torquers.max_dipole", q.max_dipole)?;
+            positive("torquers.max_accel", q.max_accel)?;
+            if !(q.resolution.is_finite() && q.resolution >= 0.0 && q.resolution <= q.max_dipole) {
+                return Err(DfacError::Nominal {
+                    name: "torquers.resolution (must be in [0, max_dipole])",
+                    value: q.resolution,
+                });
+            }
+        }
         if !(n.gps_latency.is_finite() && n.gps_latency >= 0.0 && n.gps_latency < n.gps_period) {
             return Err(DfacError::Nominal {
                 name: "gps_latency (must be >= 0 and < gps_period)",
@@ -912,6 +1031,7 @@ impl DfacTasks {
             nominal: n,
             hygiene: Hygiene {
                 t: n.t,
+                magnetic: n.torquers.is_some(),
                 last_gps_frame: None,
                 stu_unit: None,
                 counters: Counters::default(),
@@ -939,6 +1059,7 @@ impl DfacTasks {
                 nominal: n,
                 alloc,
                 counters: Counters::default(),
+                field: None,
             },
             output: OutputTask {
                 last_good: CommandFrame::default(),
@@ -980,6 +1101,9 @@ impl DfacTasks {
             mta_force_dropped: a.mta_force_dropped,
             mta_torque_scaled: a.mta_torque_scaled,
             acquisition: o.acquisition,
+            field_rejected: h.field_rejected,
+            mtq_saturated: a.mtq_saturated,
+            mtq_no_field: a.mtq_no_field,
         }
     }
 

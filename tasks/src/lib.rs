@@ -10,6 +10,7 @@
 //! - [`acquisition`]: fast start-up attitude loops, handover to fine pointing;
 //! - [`ml3`]: orbit estimator and LORF reference generator (eq. 2, 4, 17, 22);
 //! - [`allocation`]: least-thrust MTA allocation with explicit saturation (eq. 25);
+//! - [`magnetic`]: the as-flown torquer command m = B x tau / |B|^2 (section III.C);
 //! - [`dfac`]: the task set (input hygiene, ML1-3, the command laws of eq. 24-26, allocation,
 //!   output), its bus and its schedule table;
 //! - [`open_loop`]: the plant-characterisation law.
@@ -21,6 +22,7 @@ pub mod acquisition;
 pub mod allocation;
 pub mod dfac;
 pub mod gains;
+pub mod magnetic;
 pub mod ml1;
 pub mod ml2;
 pub mod ml3;

@@ -32,6 +32,7 @@ impl OpenLoop {
             mta_thrust: [0.0; N_MTA],
             mode: mode::OPEN_LOOP,
             health: 0,
+            mtq_dipole: [0.0; 3],
         }
     }
 }

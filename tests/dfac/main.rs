@@ -5,6 +5,7 @@
 
 mod acquisition;
 mod allocation;
+mod as_flown;
 mod cli;
 mod closed_loop;
 mod common;

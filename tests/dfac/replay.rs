@@ -117,12 +117,14 @@ fn a_different_command_is_reported_at_its_frame() {
 }
 
 #[test]
-fn a_log_from_before_the_layout_fingerprint_still_reads_and_other_frames_are_refused() {
-    // Until the fingerprint covered the frame layout it hashed the text of frames.rs;
-    // every v3 log so far carries this value. Same layout, same bytes: it must still read.
+fn a_log_of_other_frames_is_refused_by_its_fingerprint() {
+    // Until the fingerprint covered the frame layout it hashed the text of frames.rs; the v3
+    // logs of that time carry this value. They were read while the layout was theirs; the
+    // torquer and magnetometer fields (issue 11) made the frames longer, so they are refused
+    // like any other frames, with the fingerprint named.
     const TEXT_FINGERPRINT: &str = "b349bb7d967cb657";
     assert_ne!(dfac_ipc::FRAMES_FINGERPRINT, TEXT_FINGERPRINT);
-    assert!(dfac_ipc::same_frames(TEXT_FINGERPRINT.as_bytes()));
+    assert!(!dfac_ipc::same_frames(TEXT_FINGERPRINT.as_bytes()));
     let dir = temp_dir("replay-legacy");
     let scn = Scenario::default_scenario();
     let mut plant = dfac_sim::Plant::new(&scn.plant, 1).unwrap();
@@ -158,10 +160,12 @@ fn a_log_from_before_the_layout_fingerprint_still_reads_and_other_frames_are_ref
         b
     };
     assert_eq!(with_fingerprint(dfac_ipc::FRAMES_FINGERPRINT), bytes);
-    std::fs::write(dir.join("old.log"), with_fingerprint(TEXT_FINGERPRINT)).unwrap();
-    let r = replay(&dir.join("old.log")).unwrap();
+    let r = replay(&path).unwrap();
     assert_eq!(r.frames, 20);
     assert!(r.first_difference.is_none() && r.defect.is_none(), "{r:?}");
+    std::fs::write(dir.join("old.log"), with_fingerprint(TEXT_FINGERPRINT)).unwrap();
+    let e = read(&dir.join("old.log")).err().unwrap().to_string();
+    assert!(e.contains("fingerprint"), "{e}");
     std::fs::write(dir.join("other.log"), with_fingerprint("0000000000000000")).unwrap();
     let e = read(&dir.join("other.log")).err().unwrap().to_string();
     assert!(e.contains("fingerprint"), "{e}");
