@@ -25,10 +25,11 @@ use dfac_tasks::{Bus, DfacTask, DfacTasks};
 const WARM: u64 = 36_000;
 const REC: u64 = 6_000;
 
-/// A fresh task set, and the first `WARM + REC` sensor frames of a closed-loop run.
-fn recorded() -> (DfacTasks, Vec<SensorFrame>) {
+/// A fresh task set, and the first `WARM + REC` sensor frames of a closed-loop run of the
+/// default scenario (`user` None) or of a scenario file merged over it.
+fn recorded(user: Option<&str>) -> (DfacTasks, Vec<SensorFrame>) {
     let scn = Scenario::load(
-        None,
+        user.map(|u| (u, "bench")),
         &Overrides {
             solar: Some(SolarPreset::Mean),
             ..Default::default()
@@ -180,7 +181,7 @@ fn replay(
 }
 
 fn dfac(c: &mut Criterion) {
-    let (start, frames) = recorded();
+    let (start, frames) = recorded(None);
     // Same work both ways: the commands by hand equal the executive's (checked once here).
     assert_eq!(
         by_hand(&mut start.clone(), &frames, 0).0.to_bits(),
@@ -275,5 +276,59 @@ fn dfac(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, dfac);
+/// The MTA design's frame against the as-flown one (issue 11: within 1.2x), each replaying a
+/// run of its own mode, side by side in one group.
+fn modes(c: &mut Criterion) {
+    let mta = recorded(None);
+    let flown = recorded(Some(include_str!("../scenarios/as-flown.toml")));
+    let mut g = c.benchmark_group("dfac mode");
+    g.bench_function("task set per frame, MTA design", |b| {
+        b.iter_custom(|n| replay(&mta.0, &mta.1, n, by_hand))
+    });
+    g.bench_function("task set per frame, as flown", |b| {
+        b.iter_custom(|n| replay(&flown.0, &flown.1, n, by_hand))
+    });
+    let alloc = start_index(&flown.0, dfac_tasks::dfac::names::ALLOCATION);
+    g.bench_function("task allocation, MTA design", |b| {
+        b.iter_custom(|n| one_task(&mta.0, &mta.1, alloc, n))
+    });
+    g.bench_function("task allocation, as flown (torquer law)", |b| {
+        b.iter_custom(|n| one_task(&flown.0, &flown.1, alloc, n))
+    });
+    let lim = dfac_tasks::magnetic::TorquerLimits {
+        max_dipole: 400.0,
+        resolution: 0.2,
+        max_accel: 1e-6,
+    };
+    let inertia = [173.8, 2823.9, 2796.6];
+    let fields: Vec<[f64; 3]> = (0..64)
+        .map(|k| {
+            let a = k as f64 / 64.0 * std::f64::consts::TAU;
+            [3e-5 * a.cos(), 4e-6 * a.sin(), 3.5e-5 * a.sin()]
+        })
+        .collect();
+    let mut k = 0;
+    g.bench_function(
+        "magnetic command m = B x tau / |B|^2 (acceleration fit)",
+        |b| {
+            b.iter(|| {
+                k = (k + 1) % fields.len();
+                black_box(dfac_tasks::magnetic::command(
+                    black_box(&[2e-5, -6e-5, 8e-5]),
+                    &inertia,
+                    black_box(&fields[k]),
+                    &lim,
+                ))
+            })
+        },
+    );
+    g.finish();
+}
+
+/// Index of task `name` in the schedule table.
+fn start_index(t: &DfacTasks, name: &str) -> usize {
+    t.schedule().iter().position(|d| d.name == name).unwrap()
+}
+
+criterion_group!(benches, dfac, modes);
 criterion_main!(benches);

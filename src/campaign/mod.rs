@@ -465,11 +465,12 @@ pub fn run(file: &Path, args: &RunArgs) -> Result<Ran, Failure> {
     prune(&dir, &retained(&c.meta, &mine_rows)).map_err(runtime)?;
     let s = summary::write(&dir, &c.meta, &mine_rows, args.shard).map_err(runtime)?;
     say(&format!(
-        "dfac campaign {}: {} runs{}, {started} in this invocation; TABLE 1 met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors\n  results in {}",
+        "dfac campaign {}: {} runs{}, {started} in this invocation; {} met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors\n  results in {}",
         c.meta.name,
         mine_rows.len(),
         args.shard
             .map_or(String::new(), |[i, n]| format!(" (shard {i}/{n})")),
+        c.meta.requirements,
         s.pass,
         100.0 * s.pass as f64 / s.n.max(1) as f64,
         100.0 * s.ci.0,
@@ -782,10 +783,11 @@ fn rerun(
     let dir = staging.commit().map_err(runtime)?;
     let m = Metrics::of(&summary);
     say(&format!(
-        "dfac campaign rerun: run {index} of {} (seed {}): command hash {}\n  TABLE 1 {} ({} failing cells, worst margin {:.1} dB)\n  results in {}",
+        "dfac campaign rerun: run {index} of {} (seed {}): command hash {}\n  {} {} ({} failing cells, worst margin {:.1} dB)\n  results in {}",
         c.meta.name,
         case.scenario.run.seed,
         summary.command_hash,
+        summary.requirements.name(),
         if m.table1_pass { "met" } else { "NOT met" },
         m.table1_failures,
         m.worst_margin_db,
@@ -794,7 +796,7 @@ fn rerun(
     if !m.table1_pass {
         return Err(Failure::new(
             crate::exit::REQUIREMENT,
-            anyhow::anyhow!("TABLE 1 not met in run {index}"),
+            anyhow::anyhow!("{} not met in run {index}", summary.requirements.name()),
         ));
     }
     Ok(())
@@ -896,10 +898,11 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
     }
     let s = summary::write(out, &meta, &all, None).map_err(runtime)?;
     say(&format!(
-        "dfac campaign merge: {} runs of {} from {} folders; TABLE 1 met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors\n  results in {}",
+        "dfac campaign merge: {} runs of {} from {} folders; {} met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors\n  results in {}",
         all.len(),
         meta.name,
         dirs.len(),
+        meta.requirements,
         s.pass,
         100.0 * s.pass as f64 / s.n.max(1) as f64,
         100.0 * s.ci.0,

@@ -393,6 +393,16 @@ pub struct Meta {
     pub retain_worst: usize,
     /// Full folders for every run that missed TABLE 1 or failed.
     pub retain_failing: bool,
+    /// The requirements table the runs are judged against (the base scenario's mode).
+    #[serde(default = "table1_name")]
+    pub requirements: String,
+}
+
+/// `Meta::requirements` of campaign folders written before the as-flown mode.
+fn table1_name() -> String {
+    crate::report::table1::Requirements::Table1
+        .name()
+        .to_string()
 }
 
 /// One run of the campaign.
@@ -644,6 +654,7 @@ impl Campaign {
                 .collect(),
             retain_worst: h.retain_worst,
             retain_failing: h.retain_failing,
+            requirements: base.run.mode.requirements().name().to_string(),
         };
         Ok(Self {
             meta,

@@ -115,7 +115,8 @@ pub fn write(
     let _ = writeln!(md, "## Pass rate\n");
     let _ = writeln!(
         md,
-        "TABLE 1 met in **{pass} of {n}** runs: {} %, 95 % Clopper-Pearson interval **{} .. {} %**. Not met: {fail}; errors or panics: {errors} (counted as not met).\n",
+        "{} met in **{pass} of {n}** runs: {} %, 95 % Clopper-Pearson interval **{} .. {} %**. Not met: {fail}; errors or panics: {errors} (counted as not met).\n",
+        meta.requirements,
         pct(pass as f64 / n.max(1) as f64),
         pct(ci.0),
         pct(ci.1)
@@ -188,7 +189,7 @@ pub fn write(
         md.push('\n');
     }
 
-    let _ = writeln!(md, "## TABLE 1 cells over the runs\n");
+    let _ = writeln!(md, "## {} cells over the runs\n", meta.requirements);
     let _ = writeln!(
         md,
         "| cell | runs | met | min margin dB | median | max | worst run |"
