@@ -16,11 +16,13 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
 }
 
 /// A DFAC on the default scenario's fine-pointing sets and design values, stepped `frames`
-/// times on `s`; the last command, or `None` if the configuration is refused.
+/// times on `s`; the last command, or `None` if the configuration is refused. `as_flown`
+/// builds the magnetic torquer law instead of the MTA allocation.
 pub fn step(
     s: &SensorFrame,
     b_mta: &nalgebra::SMatrix<f64, 5, N_MTA>,
     frames: u32,
+    as_flown: bool,
 ) -> Option<CommandFrame> {
     let cfg = DfacConfig {
         eigenvalues: EigenvalueSets {
@@ -43,6 +45,11 @@ pub fn step(
             ita_range: [1e-3, 20e-3],
             ita_slew: 2.5e-3,
             ita_resolution: 12e-6,
+            torquers: as_flown.then_some(dfac_tasks::magnetic::TorquerLimits {
+                max_dipole: 400.0,
+                resolution: 0.2,
+                max_accel: 1e-6,
+            }),
         },
     };
     let mut tasks = DfacTasks::new(&cfg).ok()?;
