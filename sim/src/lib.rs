@@ -14,7 +14,7 @@
 //! Architecture invariant: `sim` knows nothing of the flight software (`tasks`); the two meet
 //! only through `dfac-ipc` frames. Assumed parameter values live in the scenario file, not here.
 #![deny(missing_docs)]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod actuators;
 pub mod aero;
