@@ -92,119 +92,140 @@ fn fma_detected() -> bool {
     }
 }
 
-/// One term (n, m), m >= 1, of the sums, with the recursion factors of Legendre column m + 1
-/// at row n + 1 (which the same pass computes).
-#[derive(Clone, Copy, Debug)]
-struct Term {
-    c: f64,
-    s: f64,
-    /// (n - m + 2)(n - m + 1).
-    f21: f64,
-    /// n - m + 1.
-    f1: f64,
-    d1: f64,
-    d2: f64,
-}
+#[cfg(target_arch = "x86_64")]
+use harmonics::Harmonics;
 
-/// A zonal term (n, 0): C_n0, (n + 1) C_n0 and column 1's factors at row n + 1.
-#[derive(Clone, Copy, Debug)]
-struct Zonal {
-    c: f64,
-    nc: f64,
-    d1: f64,
-    d2: f64,
-}
-
-/// Two Legendre columns, V and W, indexed by row.
-#[derive(Clone, Copy)]
-struct Cols<const L: usize> {
-    v: [f64; L],
-    w: [f64; L],
-}
-
-/// Satkit's coefficients and divisors, per order in the order the sums visit them.
+/// Stands in where FMA cannot be detected: never built.
+#[cfg(not(target_arch = "x86_64"))]
 #[derive(Clone, Debug)]
-struct Harmonics {
-    degree: usize,
-    gm: f64,
-    radius: f64,
-    /// Column 0's factors (d1, d2) at rows 1..=degree + 1.
-    col0: Vec<(f64, f64)>,
-    zonal: Vec<Zonal>,
-    /// Orders 1..=order, each n = m..=degree; `start[m - 1]` is where order m begins.
-    terms: Vec<Term>,
-    start: Vec<usize>,
-    /// Diagonal divisors d1(k, k), k = 0..=order + 1.
-    diag: Vec<f64>,
-}
+struct Harmonics;
 
+#[cfg(not(target_arch = "x86_64"))]
 impl Harmonics {
-    fn new(model: &Model, degree: usize, order: usize) -> Self {
-        // satkit's clamps (no-ops for the built-in tables and the validated config).
-        let degree = degree.clamp(1, model.coeffs.nrows().saturating_sub(1));
-        let order = order.min(degree);
-        let d1 = |n: usize, m: usize| model.divisor_table[(n, m)];
-        let d2 = |n: usize, m: usize| model.divisor_table2[(n, m)];
-        let c = |n: usize, m: usize| model.coeffs[(n, m)];
-        let col0 = (1..=degree + 1)
-            .map(|n| (d1(n, 0), if n == 1 { 0.0 } else { d2(n, 0) }))
-            .collect();
-        // Column k + 1's factors at row n + 1 for the pass of order k, term n.
-        let next = |n: usize, k: usize| {
-            if n == k {
-                (d1(k + 1, k + 1), 0.0)
-            } else if n == k + 1 {
-                // The first row below the diagonal: satkit's d1 z V without a d2 term.
-                (d1(n + 1, k + 1), 0.0)
-            } else {
-                (d1(n + 1, k + 1), d2(n + 1, k + 1))
-            }
-        };
-        let zonal = (0..=degree)
-            .map(|n| {
-                let (a, b) = next(n, 0);
-                Zonal {
-                    c: c(n, 0),
-                    nc: (n + 1) as f64 * c(n, 0),
-                    d1: a,
-                    d2: b,
-                }
-            })
-            .collect();
-        let mut terms = Vec::new();
-        let mut start = Vec::new();
-        for m in 1..=order {
-            start.push(terms.len());
-            for n in m..=degree {
-                let (a, b) = next(n, m);
-                terms.push(Term {
-                    c: c(n, m),
-                    s: c(m - 1, n),
-                    f21: (n - m + 2) as f64 * (n - m + 1) as f64,
-                    f1: (n - m + 1) as f64,
-                    d1: a,
-                    d2: b,
-                });
-            }
-        }
-        start.push(terms.len());
-        Self {
-            degree,
-            gm: model.gravity_constant,
-            radius: model.radius,
-            col0,
-            zonal,
-            terms,
-            start,
-            diag: (0..=order + 1).map(|k| d1(k, k)).collect(),
-        }
+    fn new(_: &Model, _: usize, _: usize) -> Self {
+        unreachable!("FMA is detected only on x86_64")
     }
 
-    /// Acceleration, Earth-fixed, m/s^2; only built where FMA was detected.
-    #[inline]
-    fn accel_detected(&self, p: [f64; 3]) -> [f64; 3] {
-        #[cfg(target_arch = "x86_64")]
-        {
+    fn accel_detected(&self, _: [f64; 3]) -> [f64; 3] {
+        unreachable!("FMA is detected only on x86_64")
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod harmonics {
+    //! The evaluator. V and W of one Legendre row sit in the two lanes of an `__m128d`, so a
+    //! lane operation is satkit's scalar one on V or on W (IEEE operations lane by lane: the
+    //! same bits), and the x and y sums share a register the same way.
+
+    use core::arch::x86_64::{
+        __m128d, _mm_add_pd, _mm_cvtsd_f64, _mm_fmadd_pd, _mm_fmsub_pd, _mm_mul_pd, _mm_mul_sd,
+        _mm_set1_pd, _mm_set_pd, _mm_set_sd, _mm_setzero_pd, _mm_shuffle_pd, _mm_sub_pd,
+        _mm_sub_sd, _mm_unpackhi_pd, _mm_xor_pd,
+    };
+
+    use super::Model;
+
+    /// One term (n, m), m >= 1, of the sums, with the divisors of Legendre column m + 1 at
+    /// row n + 1 (which the same pass computes).
+    #[derive(Clone, Copy, Debug)]
+    struct Term {
+        c: f64,
+        /// -C (exact), so that no lane needs a negation.
+        neg_c: f64,
+        s: f64,
+        /// (n - m + 2)(n - m + 1).
+        f21: f64,
+        /// n - m + 1.
+        f1: f64,
+        /// d1, d2 (d2 = 0 on the first row below the diagonal, see `Step`).
+        d1: f64,
+        d2: f64,
+    }
+
+    /// A zonal term (n, 0): C, (n + 1) C and column 1's divisors at row n + 1.
+    #[derive(Clone, Copy, Debug)]
+    struct Zonal {
+        c: f64,
+        nc: f64,
+        d1: f64,
+        d2: f64,
+    }
+
+    /// Satkit's coefficients and divisors, in the order the sums visit them.
+    #[derive(Clone, Debug)]
+    pub(super) struct Harmonics {
+        degree: usize,
+        order: usize,
+        gm: f64,
+        radius: f64,
+        /// Column 0's divisors (d1, d2) at rows 1..=degree + 1.
+        col0: Vec<(f64, f64)>,
+        zonal: Vec<Zonal>,
+        /// Orders 1..=order in turn, each n = m..=degree.
+        terms: Vec<Term>,
+        /// Diagonal divisors d1(k, k), k = 0..=order + 1.
+        diag: Vec<f64>,
+    }
+
+    impl Harmonics {
+        pub(super) fn new(model: &Model, degree: usize, order: usize) -> Self {
+            // satkit's clamps (no-ops for the built-in tables and the validated config).
+            let degree = degree.clamp(1, model.coeffs.nrows().saturating_sub(1));
+            let order = order.min(degree);
+            let d1 = |n: usize, m: usize| model.divisor_table[(n, m)];
+            let d2 = |n: usize, m: usize| model.divisor_table2[(n, m)];
+            let c = |n: usize, m: usize| model.coeffs[(n, m)];
+            // Column k's divisors at row n > k. Satkit's first row below the diagonal is
+            // d1 z V_diag, which `Step` computes as d1 z V_diag - 0 * (+0): x + (-0) = x for
+            // every x, zeros included, so the same bits.
+            let rec = |n: usize, k: usize| (d1(n, k), if n == k + 1 { 0.0 } else { d2(n, k) });
+            let zonal = (0..=degree)
+                .map(|n| {
+                    // n = 0 is column 1's diagonal, computed apart.
+                    let (a, b) = if n == 0 { (0.0, 0.0) } else { rec(n + 1, 1) };
+                    Zonal {
+                        c: c(n, 0),
+                        nc: (n + 1) as f64 * c(n, 0),
+                        d1: a,
+                        d2: b,
+                    }
+                })
+                .collect();
+            let mut terms = Vec::new();
+            for m in 1..=order {
+                for n in m..=degree {
+                    let (a, b) = if n == m {
+                        (0.0, 0.0)
+                    } else {
+                        rec(n + 1, m + 1)
+                    };
+                    let f1 = (n - m + 1) as f64;
+                    terms.push(Term {
+                        c: c(n, m),
+                        neg_c: -c(n, m),
+                        s: c(m - 1, n),
+                        f21: (n - m + 2) as f64 * f1,
+                        f1,
+                        d1: a,
+                        d2: b,
+                    });
+                }
+            }
+            Self {
+                degree,
+                order,
+                gm: model.gravity_constant,
+                radius: model.radius,
+                col0: (1..=degree + 1).map(|n| rec(n, 0)).collect(),
+                zonal,
+                terms,
+                diag: (0..=order + 1).map(|k| d1(k, k)).collect(),
+            }
+        }
+
+        /// Acceleration, Earth-fixed, m/s^2; only built where FMA was detected.
+        #[inline]
+        pub(super) fn accel_detected(&self, p: [f64; 3]) -> [f64; 3] {
             #[allow(unsafe_code)]
             // SAFETY: `Harmonics` is built only when `fma_detected()` found FMA on this CPU
             // (`Gravity::new`), the one requirement of the target-feature function.
@@ -212,143 +233,183 @@ impl Harmonics {
                 self.accel_fma(p)
             }
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            unreachable!("FMA is detected only on x86_64: {p:?}")
+
+        #[target_feature(enable = "fma")]
+        fn accel_fma(&self, p: [f64; 3]) -> [f64; 3] {
+            // The columns' length (rows 0..=degree + 1), fixed so they live on the stack.
+            match self.degree {
+                0..=10 => self.accel_l::<12>(p),
+                11..=22 => self.accel_l::<24>(p),
+                _ => self.accel_l::<72>(p),
+            }
+        }
+
+        /// Satkit's `compute_legendre` and `accel_from_legendre_t` merged: the pass of order
+        /// m reads columns m - 1, m and m + 1 at rows m + 1..=degree + 1 and computes column
+        /// m + 1 as it goes, into the buffer of column m - 1 (each entry is read before it is
+        /// replaced). Every product, fused multiply-add and sum is satkit's, in its order;
+        /// the rows satkit adds beyond degree + 1, which its sums never read, are skipped.
+        #[target_feature(enable = "fma")]
+        #[inline]
+        fn accel_l<const L: usize>(&self, p: [f64; 3]) -> [f64; 3] {
+            let top = self.degree + 1;
+            assert!(top < L && self.order < top);
+            let r = self.radius;
+            let rsq = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+            let scale = r / rsq;
+            let (xf, yf, zf) = (
+                splat(p[0] * scale),
+                splat(p[1] * scale),
+                splat(p[2] * scale),
+            );
+            let rf = splat(r * scale);
+
+            let mut a = [_mm_setzero_pd(); L];
+            let mut b = a;
+            // Column 0 into `b`.
+            b[0] = _mm_set_pd(0.0, r / rsq.sqrt());
+            {
+                let mut st = Step::new(b[0]);
+                for (&(d1, d2), out) in self.col0.iter().zip(&mut b[1..=top]) {
+                    *out = st.next(d1, d2, zf, rf);
+                }
+            }
+
+            let mut xy = _mm_setzero_pd();
+            let mut z = _mm_setzero_pd();
+            // Order 0: column 1 into `a`, from its diagonal at row 1:
+            // x -= C V1, y -= C W1, z -= (n + 1) C V0.
+            {
+                let (cur, nxt) = (&b, &mut a);
+                let d = diagonal(self.diag[1], xf, yf, cur[0]);
+                let mut st = Step::new(d);
+                let t = &self.zonal[0];
+                xy = _mm_sub_pd(xy, _mm_mul_pd(splat(t.c), d));
+                z = _mm_sub_sd(z, _mm_mul_sd(_mm_set_sd(t.nc), cur[1]));
+                nxt[1] = d;
+                for ((t, out), c) in self.zonal[1..]
+                    .iter()
+                    .zip(&mut nxt[2..=top])
+                    .zip(&cur[2..=top])
+                {
+                    let n = st.next(t.d1, t.d2, zf, rf);
+                    xy = _mm_sub_pd(xy, _mm_mul_pd(splat(t.c), n));
+                    z = _mm_sub_sd(z, _mm_mul_sd(_mm_set_sd(t.nc), *c));
+                    *out = n;
+                }
+            }
+
+            // Orders 1..=order: `prev` holds column m - 1, `cur` column m.
+            let (mut prev, mut cur) = (&mut b, &mut a);
+            let mut rest = &self.terms[..];
+            for m in 1..=self.order {
+                let (terms, tail) = rest.split_at(top - m);
+                rest = tail;
+                let d = diagonal(self.diag[m + 1], xf, yf, cur[m]);
+                let mut st = Step::new(d);
+                let (t0, terms) = terms.split_first().expect("n = m");
+                let (p0, pv) = prev[m + 1..=top].split_first_mut().expect("n = m");
+                let (c0, cv) = cur[m + 1..=top].split_first().expect("n = m");
+                term(t0, p0, *c0, d, &mut xy, &mut z);
+                for ((t, pv), c) in terms.iter().zip(pv).zip(cv) {
+                    let n = st.next(t.d1, t.d2, zf, rf);
+                    term(t, pv, *c, n, &mut xy, &mut z);
+                }
+                core::mem::swap(&mut prev, &mut cur);
+            }
+            let g = self.gm;
+            let ax = _mm_cvtsd_f64(xy);
+            let ay = _mm_cvtsd_f64(_mm_unpackhi_pd(xy, xy));
+            let az = _mm_cvtsd_f64(z);
+            [ax * g / r / r, ay * g / r / r, az * g / r / r]
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "fma")]
-    fn accel_fma(&self, p: [f64; 3]) -> [f64; 3] {
-        // The Legendre columns' length (rows 0..=degree + 1), fixed so they live on the stack.
-        match self.degree {
-            0..=10 => self.accel_l::<12>(p),
-            11..=22 => self.accel_l::<24>(p),
-            _ => self.accel_l::<72>(p),
-        }
+    #[inline]
+    fn splat(x: f64) -> __m128d {
+        _mm_set1_pd(x)
     }
 
-    /// Satkit's `compute_legendre` and `accel_from_legendre_t` merged: the pass of order m
-    /// reads columns m - 1, m and m + 1 at rows m + 1..=degree + 1 and computes column m + 1
-    /// as it goes, into the buffer of column m - 1 (each entry is read before it is replaced).
-    /// Every product, fused multiply-add and sum is satkit's, in satkit's order.
-    #[inline(always)]
-    fn accel_l<const L: usize>(&self, p: [f64; 3]) -> [f64; 3] {
-        let n_max = self.degree;
-        let top = n_max + 1;
-        assert!(top < L);
-        let r = self.radius;
-        let rsq = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
-        let scale = r / rsq;
-        let (xf, yf, zf) = (p[0] * scale, p[1] * scale, p[2] * scale);
-        let rf = r * scale;
+    /// [V, W] swapped to [W, V].
+    #[target_feature(enable = "fma")]
+    #[inline]
+    fn swap(x: __m128d) -> __m128d {
+        _mm_shuffle_pd::<1>(x, x)
+    }
 
-        let mut a = Cols {
-            v: [0.0; L],
-            w: [0.0; L],
+    /// [a, b] with the sign of lane 0 (`LO`) or lane 1 flipped: an exact negation.
+    #[target_feature(enable = "fma")]
+    #[inline]
+    fn flip<const LO: bool>(x: __m128d) -> __m128d {
+        let m = if LO {
+            _mm_set_pd(0.0, -0.0)
+        } else {
+            _mm_set_pd(-0.0, 0.0)
         };
-        let mut b = a;
-        // Column 0 into `b`. Each column's first row below the diagonal is d1 z V_diag; the
-        // general step with d2 = 0 and a +0 "row before" computes d1 z V_diag - (-0), which
-        // is the same bits (x + (-0) = x for every x, zeros included).
-        let v00 = r / rsq.sqrt();
-        b.v[0] = v00;
-        b.w[0] = 0.0;
-        {
-            let (mut v1, mut w1, mut v2, mut w2) = (v00, 0.0, 0.0, 0.0);
-            for ((&(d1, d2), bv), bw) in self
-                .col0
-                .iter()
-                .zip(&mut b.v[1..=top])
-                .zip(&mut b.w[1..=top])
-            {
-                let d = d1 * zf;
-                let d2 = d2 * rf;
-                let v = d.mul_add(v1, -(d2 * v2));
-                let w = d.mul_add(w1, -(d2 * w2));
-                *bv = v;
-                *bw = w;
-                (v2, v1, w2, w1) = (v1, v, w1, w);
-            }
-        }
-
-        let (mut ax, mut ay, mut az) = (0.0, 0.0, 0.0);
-        // Order 0: column 1 into `a`, from its diagonal at row 1.
-        {
-            let (cur, nxt) = (&b, &mut a);
-            let (mut v1, mut w1) = diagonal(self.diag[1], xf, yf, cur.v[0], cur.w[0]);
-            let (mut v2, mut w2) = (0.0, 0.0);
-            let t = &self.zonal[0];
-            ax -= t.c * v1;
-            ay -= t.c * w1;
-            az -= t.nc * cur.v[1];
-            nxt.v[1] = v1;
-            nxt.w[1] = w1;
-            for (((t, nv), nw), cv) in self.zonal[1..]
-                .iter()
-                .zip(&mut nxt.v[2..=top])
-                .zip(&mut nxt.w[2..=top])
-                .zip(&cur.v[2..=top])
-            {
-                let d = t.d1 * zf;
-                let d2 = t.d2 * rf;
-                let v = d.mul_add(v1, -(d2 * v2));
-                let w = d.mul_add(w1, -(d2 * w2));
-                (v2, v1, w2, w1) = (v1, v, w1, w);
-                ax -= t.c * v;
-                ay -= t.c * w;
-                az -= t.nc * *cv;
-                *nv = v;
-                *nw = w;
-            }
-        }
-
-        // Orders 1..=order: `prev` holds column m - 1, `cur` column m.
-        let (mut prev, mut cur) = (&mut b, &mut a);
-        for (m, span) in self.start.windows(2).enumerate() {
-            let m = m + 1;
-            let terms = &self.terms[span[0]..span[1]];
-            let rows = m + 1..=top;
-            let (pv, pw) = (&mut prev.v[rows.clone()], &mut prev.w[rows.clone()]);
-            let (cv, cw) = (&cur.v[rows.clone()], &cur.w[rows]);
-            let (mut v1, mut w1) = diagonal(self.diag[m + 1], xf, yf, cur.v[m], cur.w[m]);
-            let (mut v2, mut w2) = (0.0, 0.0);
-            let mut acc =
-                |t: &Term, pv: &mut f64, pw: &mut f64, cv: f64, cw: f64, nv: f64, nw: f64| {
-                    let (c, s, f21) = (t.c, t.s, t.f21);
-                    ax += 0.5 * f21.mul_add(c.mul_add(*pv, s * *pw), (-c).mul_add(nv, -(s * nw)));
-                    ay += 0.5 * f21.mul_add((-c).mul_add(*pw, s * *pv), (-c).mul_add(nw, s * nv));
-                    az -= t.f1 * c.mul_add(cv, s * cw);
-                    *pv = nv;
-                    *pw = nw;
-                };
-            acc(&terms[0], &mut pv[0], &mut pw[0], cv[0], cw[0], v1, w1);
-            for ((((t, pv), pw), cv), cw) in terms[1..]
-                .iter()
-                .zip(&mut pv[1..])
-                .zip(&mut pw[1..])
-                .zip(&cv[1..])
-                .zip(&cw[1..])
-            {
-                let d = t.d1 * zf;
-                let d2 = t.d2 * rf;
-                let v = d.mul_add(v1, -(d2 * v2));
-                let w = d.mul_add(w1, -(d2 * w2));
-                (v2, v1, w2, w1) = (v1, v, w1, w);
-                acc(t, pv, pw, *cv, *cw, v, w);
-            }
-            core::mem::swap(&mut prev, &mut cur);
-        }
-        let g = self.gm;
-        [ax * g / r / r, ay * g / r / r, az * g / r / r]
+        _mm_xor_pd(x, m)
     }
-}
 
-/// A Legendre column's diagonal entry (V, W) from the previous diagonal's and its divisor.
-#[inline(always)]
-fn diagonal(dd: f64, xf: f64, yf: f64, v: f64, w: f64) -> (f64, f64) {
-    (dd * xf.mul_add(v, -(yf * w)), dd * xf.mul_add(w, yf * v))
+    /// A column's diagonal [V, W] from the previous diagonal's and its divisor `dd`:
+    /// dd fma(x, V, -(y W)), dd fma(x, W, y V).
+    #[target_feature(enable = "fma")]
+    #[inline]
+    fn diagonal(dd: f64, xf: __m128d, yf: __m128d, prev: __m128d) -> __m128d {
+        // y [-W, V]: y (-W) = -(y W) exactly.
+        let s = _mm_mul_pd(yf, flip::<true>(swap(prev)));
+        _mm_mul_pd(splat(dd), _mm_fmadd_pd(xf, prev, s))
+    }
+
+    /// One term's contributions, with P = column m - 1 (replaced by N), C = column m and N =
+    /// column m + 1 at the term's row; satkit's
+    /// x += 0.5 fma(f21, fma(c, Pv, s Pw), fma(-c, Nv, -(s Nw))),
+    /// y += 0.5 fma(f21, fma(-c, Pw, s Pv), fma(-c, Nw, s Nv)),
+    /// z -= f1 fma(c, Cv, s Cw).
+    #[target_feature(enable = "fma")]
+    #[inline]
+    fn term(t: &Term, p: &mut __m128d, c: __m128d, n: __m128d, xy: &mut __m128d, z: &mut __m128d) {
+        let c1 = splat(t.c);
+        let cc = flip::<false>(c1); // [c, -c]
+        let ss = splat(t.s);
+        let ns = flip::<true>(ss); // [-s, s]: (-s) Nw = -(s Nw) exactly
+        let inner1 = _mm_fmadd_pd(cc, *p, _mm_mul_pd(ss, swap(*p)));
+        let inner2 = _mm_fmadd_pd(splat(t.neg_c), n, _mm_mul_pd(ns, swap(n)));
+        let sum = _mm_fmadd_pd(splat(t.f21), inner1, inner2);
+        *xy = _mm_add_pd(*xy, _mm_mul_pd(splat(0.5), sum));
+        // Lane 0 only: fma(c, Cv, s Cw).
+        let zc = _mm_fmadd_pd(c1, c, _mm_mul_pd(ss, swap(c)));
+        *z = _mm_sub_sd(*z, _mm_mul_sd(_mm_set_sd(t.f1), zc));
+        *p = n;
+    }
+
+    /// The recursion down one column from its diagonal:
+    /// [V, W]_n = fma(d1 z, [V, W]_(n-1), -(d2 r [V, W]_(n-2))).
+    struct Step {
+        v1: __m128d,
+        v2: __m128d,
+    }
+
+    impl Step {
+        #[target_feature(enable = "fma")]
+        #[inline]
+        fn new(diag: __m128d) -> Self {
+            Self {
+                v1: diag,
+                v2: _mm_setzero_pd(),
+            }
+        }
+
+        #[target_feature(enable = "fma")]
+        #[inline]
+        fn next(&mut self, d1: f64, d2: f64, zf: __m128d, rf: __m128d) -> __m128d {
+            let d = _mm_mul_pd(splat(d1), zf);
+            let e = _mm_mul_pd(splat(d2), rf);
+            let n = _mm_fmsub_pd(d, self.v1, _mm_mul_pd(e, self.v2));
+            self.v2 = self.v1;
+            self.v1 = n;
+            n
+        }
+    }
 }
 
 /// Gravity-gradient torque 3 mu / r^5 (r_b x J r_b), body axes, for the COM position `r_b` in
