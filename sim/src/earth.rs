@@ -157,14 +157,22 @@ pub fn r_earth_sin_cos(s: f64, c: f64) -> Matrix3<f64> {
 
 /// Geodetic (latitude rad, longitude rad, height m) of an Earth-fixed position (WGS-84,
 /// fixed-point iteration on latitude, ten rounds: converged below 0.1 mm at LEO).
+pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
+    let lon = r.y.atan2(r.x);
+    let (lat, h) = geodetic_lat_height(r);
+    (lat, lon, h)
+}
+
+/// The latitude and height of [`geodetic`] without the longitude (its arctangent is a tenth of
+/// the conversion): the same operations on the same inputs, so the same bits.
 ///
 /// A round that returns its own input latitude is a fixed point: every later round would
 /// recompute the same latitude and height, so stopping there gives the ten-round result bit
 /// for bit (at LEO that happens after about five rounds).
-pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
+#[inline]
+pub fn geodetic_lat_height(r: &Vector3<f64>) -> (f64, f64) {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let p = (r.x * r.x + r.y * r.y).sqrt();
-    let lon = r.y.atan2(r.x);
     let mut lat = r.z.atan2(p * (1.0 - e2));
     let mut h = 0.0;
     for _ in 0..10 {
@@ -177,7 +185,7 @@ pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
         }
         lat = next;
     }
-    (lat, lon, h)
+    (lat, h)
 }
 
 #[cfg(test)]

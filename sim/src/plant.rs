@@ -6,7 +6,7 @@ use crate::actuators::{Ita, Mta};
 use crate::aero::{drag_force, Atmosphere};
 use crate::config::{frames_of, PlantConfig};
 use crate::dynamics::{euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, State};
-use crate::earth::{geodetic, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR, WGS84_F};
+use crate::earth::{geodetic_lat_height, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR, WGS84_F};
 use crate::gravity::{gravity_gradient_torque, Gravity};
 use crate::magnetic::Igrf;
 use crate::noise::GaussMarkov;
@@ -92,6 +92,9 @@ pub struct Plant {
     cost: FrameCost,
     /// The last two (t, sin, cos) of the Earth angle (see [`Plant::earth_rotation`]).
     earth_memo: [(f64, f64, f64); 2],
+    /// The last sample's Earth-fixed position with its geodetic latitude and height: the
+    /// density refresh at the next frame start converts the same position.
+    geo_memo: (Vector3<f64>, f64, f64),
 }
 
 impl std::fmt::Debug for Plant {
@@ -211,6 +214,7 @@ impl Plant {
             },
             cost: FrameCost::default(),
             earth_memo: [(f64::NAN, 0.0, 1.0); 2],
+            geo_memo: (Vector3::repeat(f64::NAN), 0.0, 0.0),
         };
         // Seed the extrapolating caches with samples at t0 and t0 + interval, the later one at a
         // Taylor-predicted position (error ~ jerk h^3 / 6 ~ mm); the first refresh replaces it.
@@ -337,7 +341,18 @@ impl Plant {
     /// NRLMSISE-00 density at J2000 position `r` and time `t`, without variability.
     pub fn density_exact(&self, t: f64, r: &Vector3<f64>) -> f64 {
         let r_ef = r_earth(self.theta(t)).transpose() * r;
-        let (lat, lon, h) = geodetic(&r_ef);
+        // A pure function of r_ef: the memo, when its input has the same bits, is its result.
+        let (m, lat, h) = self.geo_memo;
+        let same = m
+            .iter()
+            .zip(r_ef.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        let (lat, h) = if same {
+            (lat, h)
+        } else {
+            geodetic_lat_height(&r_ef)
+        };
+        let lon = r_ef.y.atan2(r_ef.x);
         let (doy, ut) = self.epoch.doy_ut(t);
         self.atmosphere.density(lat, lon, h, doy, ut)
     }
@@ -507,7 +522,8 @@ impl Plant {
         let delta_omega = s.w - rb.transpose() * (w_o * r_o.column(1).into_owned());
         let euler = euler_zyx(&(r_o.transpose() * rb));
         let r_ef = self.earth_rotation(t).transpose() * s.r;
-        let (_, _, altitude) = geodetic(&r_ef);
+        let (lat, altitude) = geodetic_lat_height(&r_ef);
+        self.geo_memo = (r_ef, lat, altitude);
         let density = if self.density.interval == 0 {
             self.density_exact(t, &s.r)
         } else {
