@@ -84,7 +84,7 @@ impl Gravity {
 fn fma_detected() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("fma")
+        std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -118,10 +118,13 @@ mod harmonics {
     //! same bits), and the x and y sums share a register the same way.
 
     use core::arch::x86_64::{
-        __m128d, _mm_add_pd, _mm_cvtsd_f64, _mm_fmadd_pd, _mm_fmsub_pd, _mm_mul_pd, _mm_mul_sd,
-        _mm_set1_pd, _mm_set_pd, _mm_set_sd, _mm_setzero_pd, _mm_shuffle_pd, _mm_sub_pd,
-        _mm_sub_sd, _mm_unpackhi_pd, _mm_xor_pd,
+        __m128d, __m256d, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm256_fmadd_pd,
+        _mm256_mul_pd, _mm256_permute_pd, _mm256_set1_pd, _mm256_set_m128d, _mm256_set_pd,
+        _mm_add_pd, _mm_cvtsd_f64, _mm_fmadd_pd, _mm_fmsub_pd, _mm_mul_pd, _mm_mul_sd, _mm_set1_pd,
+        _mm_set_pd, _mm_set_sd, _mm_setzero_pd, _mm_shuffle_pd, _mm_sub_pd, _mm_sub_sd,
+        _mm_unpackhi_pd, _mm_xor_pd,
     };
+    use std::sync::OnceLock;
 
     use super::Model;
 
@@ -140,6 +143,23 @@ mod harmonics {
         /// d1, d2 (d2 = 0 on the first row below the diagonal, see `Step`).
         d1: f64,
         d2: f64,
+    }
+
+    /// Two consecutive terms (n, m) and (n + 1, m) in the lanes of a 256-bit register, [term
+    /// n's pair, term n + 1's pair], with the same lane meanings as [`term`]'s.
+    #[derive(Clone, Copy, Debug)]
+    struct Wide {
+        cc: __m256d,
+        ss: __m256d,
+        ncc: __m256d,
+        ns: __m256d,
+        f21: __m256d,
+        f1: __m256d,
+        /// The two rows' divisors (as `Term`'s).
+        d1a: f64,
+        d2a: f64,
+        d1b: f64,
+        d2b: f64,
     }
 
     /// A zonal term (n, 0): C, (n + 1) C and column 1's divisors at row n + 1.
@@ -165,6 +185,9 @@ mod harmonics {
         terms: Vec<Term>,
         /// Diagonal divisors d1(k, k), k = 0..=order + 1.
         diag: Vec<f64>,
+        /// Each order's terms in pairs (an odd one last stays in `terms`), built at the first
+        /// evaluation: vector constants need the target-feature context.
+        wide: OnceLock<Vec<Wide>>,
     }
 
     impl Harmonics {
@@ -220,7 +243,34 @@ mod harmonics {
                 zonal,
                 terms,
                 diag: (0..=order + 1).map(|k| d1(k, k)).collect(),
+                wide: OnceLock::new(),
             }
+        }
+
+        #[target_feature(enable = "avx,fma")]
+        fn build_wide(&self) -> Vec<Wide> {
+            let mut out = Vec::new();
+            let mut rest = &self.terms[..];
+            for m in 1..=self.order {
+                let (terms, tail) = rest.split_at(self.degree + 1 - m);
+                rest = tail;
+                for w in terms.chunks_exact(2) {
+                    let (a, b) = (&w[0], &w[1]);
+                    out.push(Wide {
+                        cc: _mm256_set_pd(-b.c, b.c, -a.c, a.c),
+                        ss: _mm256_set_pd(b.s, b.s, a.s, a.s),
+                        ncc: _mm256_set_pd(b.neg_c, b.neg_c, a.neg_c, a.neg_c),
+                        ns: _mm256_set_pd(b.s, -b.s, a.s, -a.s),
+                        f21: _mm256_set_pd(b.f21, b.f21, a.f21, a.f21),
+                        f1: _mm256_set_pd(b.f1, b.f1, a.f1, a.f1),
+                        d1a: a.d1,
+                        d2a: a.d2,
+                        d1b: b.d1,
+                        d2b: b.d2,
+                    });
+                }
+            }
+            out
         }
 
         /// Acceleration, Earth-fixed, m/s^2; only built where FMA was detected.
@@ -234,7 +284,7 @@ mod harmonics {
             }
         }
 
-        #[target_feature(enable = "fma")]
+        #[target_feature(enable = "avx,fma")]
         fn accel_fma(&self, p: [f64; 3]) -> [f64; 3] {
             // The columns' length (rows 0..=degree + 1), fixed so they live on the stack.
             match self.degree {
@@ -249,7 +299,7 @@ mod harmonics {
         /// m + 1 as it goes, into the buffer of column m - 1 (each entry is read before it is
         /// replaced). Every product, fused multiply-add and sum is satkit's, in its order;
         /// the rows satkit adds beyond degree + 1, which its sums never read, are skipped.
-        #[target_feature(enable = "fma")]
+        #[target_feature(enable = "avx,fma")]
         #[inline]
         fn accel_l<const L: usize>(&self, p: [f64; 3]) -> [f64; 3] {
             let top = self.degree + 1;
@@ -299,21 +349,46 @@ mod harmonics {
                 }
             }
 
-            // Orders 1..=order: `prev` holds column m - 1, `cur` column m.
+            // Orders 1..=order: `prev` holds column m - 1, `cur` column m. Terms go two at a
+            // time (`pair`), an odd one last alone (`term`): the sums still take them in order.
+            let wide = match self.wide.get() {
+                Some(w) => w,
+                None => {
+                    let _ = self.wide.set(self.build_wide());
+                    self.wide.get().expect("just set")
+                }
+            };
             let (mut prev, mut cur) = (&mut b, &mut a);
-            let mut rest = &self.terms[..];
+            let (mut rest, mut rest_wide) = (&self.terms[..], &wide[..]);
             for m in 1..=self.order {
-                let (terms, tail) = rest.split_at(top - m);
+                let k = top - m;
+                let (terms, tail) = rest.split_at(k);
                 rest = tail;
+                let (pairs, tail) = rest_wide.split_at(k / 2);
+                rest_wide = tail;
                 let d = diagonal(self.diag[m + 1], xf, yf, cur[m]);
+                let pv = &mut prev[m + 1..=top];
+                let cv = &cur[m + 1..=top];
                 let mut st = Step::new(d);
-                let (t0, terms) = terms.split_first().expect("n = m");
-                let (p0, pv) = prev[m + 1..=top].split_first_mut().expect("n = m");
-                let (c0, cv) = cur[m + 1..=top].split_first().expect("n = m");
-                term(t0, p0, *c0, d, &mut xy, &mut z);
-                for ((t, pv), c) in terms.iter().zip(pv).zip(cv) {
-                    let n = st.next(t.d1, t.d2, zf, rf);
-                    term(t, pv, *c, n, &mut xy, &mut z);
+                let mut pc = pv.chunks_exact_mut(2).zip(cv.chunks_exact(2));
+                if let (Some(w), Some((p, c))) = (pairs.first(), pc.next()) {
+                    // Rows m + 1 (the diagonal) and m + 2.
+                    let nb = st.next(w.d1b, w.d2b, zf, rf);
+                    pair(w, p, c, d, nb, &mut xy, &mut z);
+                    for (w, (p, c)) in pairs[1..].iter().zip(pc) {
+                        let na = st.next(w.d1a, w.d2a, zf, rf);
+                        let nb = st.next(w.d1b, w.d2b, zf, rf);
+                        pair(w, p, c, na, nb, &mut xy, &mut z);
+                    }
+                }
+                if k % 2 == 1 {
+                    let t = &terms[k - 1];
+                    let n = if k == 1 {
+                        d
+                    } else {
+                        st.next(t.d1, t.d2, zf, rf)
+                    };
+                    term(t, &mut pv[k - 1], cv[k - 1], n, &mut xy, &mut z);
                 }
                 core::mem::swap(&mut prev, &mut cur);
             }
@@ -325,21 +400,21 @@ mod harmonics {
         }
     }
 
-    #[target_feature(enable = "fma")]
+    #[target_feature(enable = "avx,fma")]
     #[inline]
     fn splat(x: f64) -> __m128d {
         _mm_set1_pd(x)
     }
 
     /// [V, W] swapped to [W, V].
-    #[target_feature(enable = "fma")]
+    #[target_feature(enable = "avx,fma")]
     #[inline]
     fn swap(x: __m128d) -> __m128d {
         _mm_shuffle_pd::<1>(x, x)
     }
 
     /// [a, b] with the sign of lane 0 (`LO`) or lane 1 flipped: an exact negation.
-    #[target_feature(enable = "fma")]
+    #[target_feature(enable = "avx,fma")]
     #[inline]
     fn flip<const LO: bool>(x: __m128d) -> __m128d {
         let m = if LO {
@@ -352,7 +427,7 @@ mod harmonics {
 
     /// A column's diagonal [V, W] from the previous diagonal's and its divisor `dd`:
     /// dd fma(x, V, -(y W)), dd fma(x, W, y V).
-    #[target_feature(enable = "fma")]
+    #[target_feature(enable = "avx,fma")]
     #[inline]
     fn diagonal(dd: f64, xf: __m128d, yf: __m128d, prev: __m128d) -> __m128d {
         // y [-W, V]: y (-W) = -(y W) exactly.
@@ -365,7 +440,7 @@ mod harmonics {
     /// x += 0.5 fma(f21, fma(c, Pv, s Pw), fma(-c, Nv, -(s Nw))),
     /// y += 0.5 fma(f21, fma(-c, Pw, s Pv), fma(-c, Nw, s Nv)),
     /// z -= f1 fma(c, Cv, s Cw).
-    #[target_feature(enable = "fma")]
+    #[target_feature(enable = "avx,fma")]
     #[inline]
     fn term(t: &Term, p: &mut __m128d, c: __m128d, n: __m128d, xy: &mut __m128d, z: &mut __m128d) {
         let c1 = splat(t.c);
@@ -382,6 +457,36 @@ mod harmonics {
         *p = n;
     }
 
+    /// Two consecutive terms as [`term`] does them, in 256-bit lanes; the x, y and z sums take
+    /// term n's contribution, then term n + 1's.
+    #[target_feature(enable = "avx,fma")]
+    #[inline]
+    fn pair(
+        w: &Wide,
+        p: &mut [__m128d],
+        c: &[__m128d],
+        na: __m128d,
+        nb: __m128d,
+        xy: &mut __m128d,
+        z: &mut __m128d,
+    ) {
+        let p4 = _mm256_set_m128d(p[1], p[0]);
+        let c4 = _mm256_set_m128d(c[1], c[0]);
+        let n4 = _mm256_set_m128d(nb, na);
+        let sw = |x| _mm256_permute_pd::<0b0101>(x);
+        let inner1 = _mm256_fmadd_pd(w.cc, p4, _mm256_mul_pd(w.ss, sw(p4)));
+        let inner2 = _mm256_fmadd_pd(w.ncc, n4, _mm256_mul_pd(w.ns, sw(n4)));
+        let sum = _mm256_fmadd_pd(w.f21, inner1, inner2);
+        let h = _mm256_mul_pd(_mm256_set1_pd(0.5), sum);
+        *xy = _mm_add_pd(*xy, _mm256_castpd256_pd128(h));
+        *xy = _mm_add_pd(*xy, _mm256_extractf128_pd::<1>(h));
+        let zc = _mm256_mul_pd(w.f1, _mm256_fmadd_pd(w.cc, c4, _mm256_mul_pd(w.ss, sw(c4))));
+        *z = _mm_sub_sd(*z, _mm256_castpd256_pd128(zc));
+        *z = _mm_sub_sd(*z, _mm256_extractf128_pd::<1>(zc));
+        p[0] = na;
+        p[1] = nb;
+    }
+
     /// The recursion down one column from its diagonal:
     /// [V, W]_n = fma(d1 z, [V, W]_(n-1), -(d2 r [V, W]_(n-2))).
     struct Step {
@@ -390,7 +495,7 @@ mod harmonics {
     }
 
     impl Step {
-        #[target_feature(enable = "fma")]
+        #[target_feature(enable = "avx,fma")]
         #[inline]
         fn new(diag: __m128d) -> Self {
             Self {
@@ -399,7 +504,7 @@ mod harmonics {
             }
         }
 
-        #[target_feature(enable = "fma")]
+        #[target_feature(enable = "avx,fma")]
         #[inline]
         fn next(&mut self, d1: f64, d2: f64, zf: __m128d, rf: __m128d) -> __m128d {
             let d = _mm_mul_pd(splat(d1), zf);
