@@ -2,10 +2,11 @@
 //!
 //! The field is satkit's (its coefficient set, its Montenbruck & Gill recursion) without the
 //! centrifugal term, which is what an inertial integration wants; the rotation to J2000 is ours
-//! (see `earth`). On a CPU with FMA satkit evaluates through fused multiply-adds; there
-//! [`Harmonics`] performs the same operations in the same order, so gives the same bits
-//! (tested on every degree), but skips what satkit computes and discards: the Legendre rows
-//! n + 2 to n + 3, zero-filled 74x74 tables, the per-call dispatch and index arithmetic.
+//! (see `earth`). On a CPU with FMA satkit evaluates through fused multiply-adds; where AVX and
+//! FMA are detected, `Harmonics` performs the same operations in the same order, so gives the
+//! same bits (`tests/gravity_bits.rs`, every degree), but skips what satkit computes and never
+//! reads: the Legendre rows degree + 2 and + 3, zero-filled 74x74 tables, the per-call dispatch
+//! and bounds-checked index arithmetic.
 
 use nalgebra::{Matrix3, Vector3};
 use satkit::earthgravity::{ensure_loaded, Gravity as Model, GravityModel};
@@ -19,7 +20,7 @@ pub struct Gravity {
     model: &'static Model,
     degree: usize,
     order: usize,
-    /// Satkit's tables laid out for the evaluation; used only where FMA was detected.
+    /// Satkit's tables laid out for the own evaluator; built only where AVX and FMA were detected.
     fast: Option<Harmonics>,
 }
 
@@ -75,7 +76,7 @@ impl Gravity {
         [a[0], a[1], a[2]]
     }
 
-    /// Whether [`Self::accel_ef`] runs the own evaluator (FMA detected) rather than satkit's.
+    /// Whether [`Self::accel_ef`] runs the own evaluator (AVX and FMA detected), not satkit's.
     pub fn own_evaluator(&self) -> bool {
         self.fast.is_some()
     }
@@ -95,7 +96,7 @@ fn fma_detected() -> bool {
 #[cfg(target_arch = "x86_64")]
 use harmonics::Harmonics;
 
-/// Stands in where FMA cannot be detected: never built.
+/// Stands in where AVX and FMA cannot be detected: never built.
 #[cfg(not(target_arch = "x86_64"))]
 #[derive(Clone, Debug)]
 struct Harmonics;
@@ -273,11 +274,11 @@ mod harmonics {
             out
         }
 
-        /// Acceleration, Earth-fixed, m/s^2; only built where FMA was detected.
+        /// Acceleration, Earth-fixed, m/s^2 (the type exists only where AVX and FMA were detected).
         #[inline]
         pub(super) fn accel_detected(&self, p: [f64; 3]) -> [f64; 3] {
             #[allow(unsafe_code)]
-            // SAFETY: `Harmonics` is built only when `fma_detected()` found FMA on this CPU
+            // SAFETY: `Harmonics` is built only when `fma_detected()` found AVX and FMA on this CPU
             // (`Gravity::new`), the one requirement of the target-feature function.
             unsafe {
                 self.accel_fma(p)

@@ -6,7 +6,8 @@
 //! [`dfac_ipc::SensorFrame`] plus a [`dfac_ipc::TruthFrame`] for verification.
 //!
 //! Environment: spherical-harmonic gravity (satkit, JGM3/EGM96 compiled in, degree x order up to
-//! 70), NRLMSISE-00 density (tobari) in a co-rotating atmosphere with a Gauss-Markov variability
+//! 70; evaluated with satkit's bits by [`gravity`]'s own AVX/FMA code where the CPU has both),
+//! NRLMSISE-00 density (tobari) in a co-rotating atmosphere with a Gauss-Markov variability
 //! multiplier, IGRF main field (own evaluator, validated against ppigrf on stored vectors),
 //! gravity-gradient, aerodynamic and residual-dipole torques. Actuators per eq. 8; sensors per
 //! eq. 9-12. Every random source is its own seeded ChaCha stream ([`rng`]).
