@@ -125,20 +125,19 @@ impl Variable {
 }
 
 /// The requirements table a run is judged against: the paper's TABLE 1 (the MTA design), or
-/// the as-flown table (magnetic attitude control: paper III.C says the requirements were
-/// relaxed and the lateral COM motion left free, without giving the relaxed values).
+/// the as-flown table (magnetic attitude control). Paper III.C says the flown configuration's
+/// requirements were relaxed and the lateral COM motion left free, without giving values.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Requirements {
     /// TABLE 1 of the paper.
     #[default]
     Table1,
-    /// As flown (ITA and magnetic torquers). No public source gives the flown DFACS's relaxed
-    /// values, so these are assumptions (README, "As flown"): the a rows of the lateral axes
-    /// are dropped (no lateral drag-free control); every MBW (F1) and F2 row is TABLE 1's, the
-    /// gradiometer's measurement needs being unchanged; the F0 rows of the attitude variables
-    /// are relaxed ([`Requirements::bound`]) because the torque along the field is unavailable
-    /// for part of each orbit and the attitude drifts there under the disturbance torques.
+    /// As flown (ITA and magnetic torquers): TABLE 1 without the a rows of the lateral axes
+    /// (no lateral drag-free control: the one relaxation the paper states). No public source
+    /// gives the flown DFACS's relaxed attitude values, so every attitude row is TABLE 1's,
+    /// unrelaxed: the report shows by how much the magnetic mode misses them (README,
+    /// "As flown").
     AsFlown,
 }
 
@@ -156,38 +155,27 @@ impl Requirements {
         match self {
             Requirements::Table1 => "TABLE 1 of the paper (the MTA design)",
             Requirements::AsFlown => {
-                "the as-flown table (ITA and magnetic torquers; lateral a rows dropped, F0 attitude rows relaxed: assumptions, README \"As flown\")"
+                "the as-flown table (ITA and magnetic torquers: TABLE 1 without the lateral a rows; the attitude rows unrelaxed, no public relaxed values; README \"As flown\")"
             }
         }
     }
 
-    /// Root-PSD bound in SI units of `variable` on `axis` (0..3) in `band`; `None` = not
-    /// required.
+    /// Whether `variable` on `axis` (0..3) is required at all.
+    pub fn required(self, variable: Variable, axis: usize) -> bool {
+        !(self == Requirements::AsFlown && variable == Variable::A && axis != 0)
+    }
+
+    /// Root-PSD bound in SI units of `variable` on `axis` in `band`; `None` = not required.
     pub fn bound(self, variable: Variable, axis: usize, band: Band) -> Option<f64> {
-        match self {
-            Requirements::Table1 => variable.bound(band),
-            Requirements::AsFlown => match (variable, band) {
-                (Variable::A, _) if axis != 0 => None,
-                (Variable::OmegaDot, Band::F0) => Some(AS_FLOWN_F0.omega_dot.0),
-                (Variable::DeltaOmega, Band::F0) => Some(AS_FLOWN_F0.delta_omega.0),
-                (Variable::Q, Band::F0) => Some(AS_FLOWN_F0.q.0),
-                _ => variable.bound(band),
-            },
-        }
+        self.required(variable, axis)
+            .then(|| variable.bound(band))
+            .flatten()
     }
 
     /// F0 RMS bound, SI units (`None` where the variable-axis is not required).
     pub fn rms_bound_f0(self, variable: Variable, axis: usize) -> Option<f64> {
-        match self {
-            Requirements::Table1 => Some(variable.rms_bound_f0()),
-            Requirements::AsFlown => match variable {
-                Variable::A if axis != 0 => None,
-                Variable::A => Some(variable.rms_bound_f0()),
-                Variable::OmegaDot => Some(AS_FLOWN_F0.omega_dot.1),
-                Variable::DeltaOmega => Some(AS_FLOWN_F0.delta_omega.1),
-                Variable::Q => Some(AS_FLOWN_F0.q.1),
-            },
-        }
+        self.required(variable, axis)
+            .then(|| variable.rms_bound_f0())
     }
 
     /// The mask of `variable` as (frequency, bound) steps for plots (axis 0's bounds).
@@ -204,20 +192,6 @@ impl Requirements {
         (xs, ys)
     }
 }
-
-/// F0 rows of the as-flown table: (root-PSD bound, RMS bound), SI units.
-struct AsFlownF0 {
-    omega_dot: (f64, f64),
-    delta_omega: (f64, f64),
-    q: (f64, f64),
-}
-
-/// The as-flown F0 relaxation (assumptions; see [`Requirements::AsFlown`] and README).
-const AS_FLOWN_F0: AsFlownF0 = AsFlownF0 {
-    omega_dot: (70e-6, 1e-6),
-    delta_omega: (700e-6, 10e-6),
-    q: (26_000e-6, 370e-6),
-};
 
 /// One judged cell of TABLE 1.
 #[derive(Clone, Debug, Serialize)]
@@ -290,4 +264,33 @@ pub fn judge(
         });
     }
     cells
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn as_flown_drops_only_the_lateral_a_rows() {
+        let bands = [Band::F0, Band::F1, Band::F2];
+        for v in Variable::ALL {
+            for axis in 0..3 {
+                let lateral_a = v == Variable::A && axis != 0;
+                for band in bands {
+                    let t1 = Requirements::Table1.bound(v, axis, band);
+                    let af = Requirements::AsFlown.bound(v, axis, band);
+                    assert_eq!(t1, v.bound(band));
+                    assert_eq!(
+                        af,
+                        if lateral_a { None } else { t1 },
+                        "{v:?} {axis} {band:?}"
+                    );
+                }
+                assert_eq!(
+                    Requirements::AsFlown.rms_bound_f0(v, axis),
+                    (!lateral_a).then(|| v.rms_bound_f0())
+                );
+            }
+        }
+    }
 }

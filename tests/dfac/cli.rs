@@ -208,3 +208,47 @@ fn print_default_is_the_embedded_file() {
         dfac::scenario::DEFAULT_TOML
     );
 }
+
+#[test]
+fn mode_as_flown_on_the_command_line_selects_the_torquers_and_the_as_flown_table() {
+    let dir = temp_dir("mode");
+    let out = dir.join("r");
+    let o = dfac(&[
+        "run",
+        "--mode",
+        "as-flown",
+        "--duration",
+        "1200",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // 1200 s is all transient for the attitude: the table is not met (exit 1), run complete.
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("as-flown table not met"), "{err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["requirements"], "as-flown");
+    let scn = std::fs::read_to_string(out.join("scenario.toml")).unwrap();
+    assert!(scn.contains("mode = \"as-flown\""), "{scn}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("Judged against the as-flown table"),
+        "{report}"
+    );
+    // The torquers are commanded: some telemetry row has a non-zero dipole.
+    let csv = std::fs::read_to_string(out.join("telemetry.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "mtq_y_am2").unwrap();
+    assert!(csv
+        .lines()
+        .skip(1)
+        .any(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap() != 0.0));
+    std::fs::remove_dir_all(dir).ok();
+}
