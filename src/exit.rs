@@ -60,6 +60,29 @@ pub fn code(e: &anyhow::Error, default: u8) -> u8 {
     e.chain().filter_map(classify).last().unwrap_or(default)
 }
 
+/// The exit code of a process ending with `e` after the termination request `stop` (if one
+/// came): the stop decides, unless `e` is a failure of the process's own input or I/O that the
+/// stop did not cause (a classified input or I/O cause, no [`Interrupted`] in the chain). A PIL
+/// child that hit a full disk and was then told to stop by `dfac pil`, because its peer saw it
+/// go, still reports the full disk (3), not the stop (143).
+pub fn on_exit(e: &anyhow::Error, default: u8, stop: Option<Interrupted>) -> u8 {
+    let Some(stop) = stop else {
+        return code(e, default);
+    };
+    if interrupted(e).is_some() {
+        return code(e, default);
+    }
+    let own = if e.downcast_ref::<BadInput>().is_some() {
+        Some(INPUT)
+    } else {
+        e.chain().filter_map(classify).last()
+    };
+    match own {
+        Some(c @ (INPUT | RUNTIME)) => c,
+        _ => stop.exit_code(),
+    }
+}
+
 /// The termination request in `e`'s chain, if it was stopped by one.
 pub fn interrupted(e: &anyhow::Error) -> Option<Interrupted> {
     // anyhow's own downcast sees a context value as well as a wrapped error; the chain walk
@@ -167,5 +190,34 @@ mod tests {
         .unwrap_err();
         assert_eq!(interrupted(&e).map(|i| i.exit_code()), Some(129));
         assert!(interrupted(&anyhow::anyhow!("x")).is_none());
+    }
+
+    #[test]
+    fn an_own_failure_before_a_stop_keeps_its_code_a_consequence_does_not() {
+        let term = Some(Interrupted {
+            signal: libc::SIGTERM,
+        });
+        let full = anyhow::Error::new(std::io::Error::from(std::io::ErrorKind::StorageFull))
+            .context("recording frame 6544 in the log");
+        assert_eq!(on_exit(&full, RUNTIME, term), RUNTIME);
+        assert_eq!(on_exit(&full, RUNTIME, None), RUNTIME);
+        // A link failure or an unclassified error after a stop is the stop's.
+        let link = anyhow::Error::new(TransportError::PeerGone {
+            peer: "plant".into(),
+            reason: "not found".into(),
+        });
+        assert_eq!(on_exit(&link, LINK, term), 143);
+        assert_eq!(
+            on_exit(&anyhow::anyhow!("children ended"), RUNTIME, term),
+            143
+        );
+        // An error caused by the stop says so in its chain.
+        let stopped = anyhow::Error::new(std::io::Error::from(std::io::ErrorKind::Interrupted))
+            .context(Interrupted {
+                signal: libc::SIGINT,
+            });
+        assert_eq!(on_exit(&stopped, RUNTIME, term), 130);
+        let bad = anyhow::anyhow!("no such file").context(BadInput("reading scenario x".into()));
+        assert_eq!(on_exit(&bad, RUNTIME, term), INPUT);
     }
 }

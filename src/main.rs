@@ -19,6 +19,7 @@ use dfac::exit;
 use dfac::results::{self, Staging, TargetError};
 use dfac::runner::{self, RunOptions};
 use dfac::scenario::{Overrides, Scenario, DEFAULT_TOML};
+use dfac::telemetry::TelemetryFormat;
 use dfac_ipc::transport::Wait;
 use dfac_sim::config::SolarPreset;
 
@@ -53,6 +54,20 @@ struct ScenarioArgs {
     /// (magnetic torquers, judged against the as-flown table); overrides run.mode.
     #[arg(long, value_name = "MODE")]
     mode: Option<dfac::scenario::Mode>,
+}
+
+/// The telemetry file of a run (`run`, `pil` and its plant process).
+#[derive(clap::Args, Clone, Copy)]
+struct TelemetryArgs {
+    /// Write every N-th frame to the telemetry file (10 = once per simulated second, 14 MB of
+    /// CSV for a 6 h run; 1 = every frame); 0 writes none. The report always analyses every
+    /// frame.
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    telemetry_every: u64,
+    /// Format of the telemetry file: csv (telemetry.csv) or parquet (telemetry.parquet, the
+    /// same columns, typed).
+    #[arg(long, value_name = "FORMAT", value_enum, default_value_t = TelemetryFormat::Csv)]
+    telemetry_format: TelemetryFormat,
 }
 
 /// Wall-clock set-up of one PIL process (given by `dfac pil --wall-clock`).
@@ -221,11 +236,8 @@ enum Command {
         /// new results are written beside it and swapped in at the end.
         #[arg(long)]
         force: bool,
-        /// Write every N-th frame to telemetry.csv (10 = once per simulated second, 36 MB for
-        /// the 24 h default; 1 = every frame); 0 writes none. The report always analyses
-        /// every frame.
-        #[arg(long, value_name = "N", default_value_t = 10)]
-        telemetry_every: u64,
+        #[command(flatten)]
+        telemetry: TelemetryArgs,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -249,11 +261,8 @@ enum Command {
         /// do not print it as the results folder.
         #[arg(long, hide = true)]
         staged: bool,
-        /// Write every N-th frame to telemetry.csv (10 = once per simulated second, 36 MB for
-        /// the 24 h default; 1 = every frame); 0 writes none. The report always analyses
-        /// every frame.
-        #[arg(long, value_name = "N", default_value_t = 10)]
-        telemetry_every: u64,
+        #[command(flatten)]
+        telemetry: TelemetryArgs,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -320,9 +329,8 @@ enum Command {
         /// new results are written beside it and swapped in at the end.
         #[arg(long)]
         force: bool,
-        /// The plant writes every N-th frame to telemetry.csv; 0 writes none.
-        #[arg(long, value_name = "N", default_value_t = 10)]
-        telemetry_every: u64,
+        #[command(flatten)]
+        telemetry: TelemetryArgs,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -446,14 +454,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
             open_loop,
             out,
             force,
-            telemetry_every,
+            telemetry,
             quiet,
         } => {
             stop_on_signals(None)?;
             let scn = load(&scenario)?;
             let mode = if open_loop { Mode::Open } else { Mode::Closed };
             let place = Place::Staged(stage(&scn, out, force)?);
-            simulate(&scn, place, telemetry_every, quiet, mode)
+            simulate(&scn, place, telemetry, quiet, mode)
         }
         Command::Plant {
             wall,
@@ -466,7 +474,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 },
             out,
             staged,
-            telemetry_every,
+            telemetry,
             quiet,
         } => {
             stop_on_signals(parent_pid)?;
@@ -483,7 +491,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 },
                 None => Place::Staged(stage(&scn, None, false)?),
             };
-            simulate(&scn, place, telemetry_every, quiet, mode)
+            simulate(&scn, place, telemetry, quiet, mode)
         }
         Command::Replay { log } => {
             // Whatever fails here is the log's (unreadable, corrupt, truncated): bad input.
@@ -591,7 +599,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             spin_us,
             out,
             force,
-            telemetry_every,
+            telemetry,
             quiet,
         } => {
             stop_on_signals(None)?;
@@ -614,7 +622,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 wall,
                 run_id,
                 OutArgs { out, force },
-                telemetry_every,
+                telemetry,
                 quiet,
             )
         }
@@ -734,7 +742,7 @@ fn kept(place: &Place, e: anyhow::Error, code: u8) -> Failure {
 fn simulate(
     scn: &Scenario,
     place: Place,
-    telemetry_every: u64,
+    telemetry: TelemetryArgs,
     quiet: bool,
     mode: Mode,
 ) -> Result<(), Failure> {
@@ -756,7 +764,8 @@ fn simulate(
         .map_err(fail(3))?;
     let opts = RunOptions {
         out_dir: out_dir.clone(),
-        telemetry_every,
+        telemetry_every: telemetry.telemetry_every,
+        telemetry_format: telemetry.telemetry_format,
         progress: !quiet,
     };
     let (outcome, mode) = match mode {
@@ -850,7 +859,7 @@ fn pil(
     wall: Option<PilWall>,
     run_id: Option<String>,
     OutArgs { out, force }: OutArgs,
-    telemetry_every: u64,
+    telemetry: TelemetryArgs,
     quiet: bool,
 ) -> Result<(), Failure> {
     let scn = load(scenario)?;
@@ -956,7 +965,9 @@ fn pil(
         out_dir.display().to_string(),
         "--staged".into(),
         "--telemetry-every".into(),
-        telemetry_every.to_string(),
+        telemetry.telemetry_every.to_string(),
+        "--telemetry-format".into(),
+        telemetry.telemetry_format.name().into(),
     ]);
     if quiet {
         plant_wall.push("--quiet".into());
@@ -1136,9 +1147,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure(code, e)) => {
             eprintln!("dfac: error: {e:#}");
-            // Whatever failed after a termination request is a consequence of the stop.
-            let code = dfac_ipc::process::termination()
-                .map_or_else(|| exit::code(&e, code), |i| i.exit_code());
+            // What failed after a termination request is a consequence of the stop, unless it
+            // is the process's own input or I/O failure (`exit::on_exit`).
+            let code = exit::on_exit(&e, code, dfac_ipc::process::termination());
             ExitCode::from(code)
         }
     }

@@ -18,15 +18,17 @@ use dfac_tasks::open_loop::OpenLoop;
 use dfac_tasks::DfacTasks;
 
 use crate::scenario::Scenario;
-use crate::telemetry::{Columns, CsvWriter, Hashes};
+use crate::telemetry::{Columns, Hashes, TelemetryFormat, TelemetryWriter};
 
 /// How to run, beyond the scenario.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
     /// Results folder (created).
     pub out_dir: PathBuf,
-    /// Write every n-th frame to telemetry.csv (0 = no CSV).
+    /// Write every n-th frame to the telemetry file (0 = none).
     pub telemetry_every: u64,
+    /// Its format: `telemetry.csv` or `telemetry.parquet`.
+    pub telemetry_format: TelemetryFormat,
     /// Show a progress bar on stderr (hidden anyway when stderr is not a terminal).
     pub progress: bool,
 }
@@ -267,13 +269,14 @@ fn plant_loop(
     let n = scn.frames();
     let mut columns = Columns::with_capacity(n as usize);
     let mut hashes = Hashes::for_mode(scn.run.mode);
+    let file = opts.telemetry_format.file_name();
     let mut csv = match opts.telemetry_every {
         0 => None,
-        every => Some(
-            CsvWriter::create(&opts.out_dir.join("telemetry.csv"), every).with_context(|| {
-                format!("creating {}", opts.out_dir.join("telemetry.csv").display())
-            })?,
-        ),
+        every => Some(TelemetryWriter::create(
+            &opts.out_dir,
+            every,
+            opts.telemetry_format,
+        )?),
     };
     let pb = progress_bar(n, opts.progress);
     let (mut s, mut t) = plant.initial();
@@ -308,7 +311,7 @@ fn plant_loop(
         columns.push(&s, &t);
         if let Some(w) = csv.as_mut() {
             if let Err(e) = w.row(&s, &cmd, &t) {
-                stopped = Some(anyhow::Error::new(e).context("writing telemetry.csv"));
+                stopped = Some(anyhow::Error::new(e).context(format!("writing {file}")));
                 csv = None; // its writer is broken: nothing more to flush
                 break;
             }
@@ -323,7 +326,7 @@ fn plant_loop(
         // The frames done stay in telemetry.csv, flushed, for the partial results.
         if let Some(w) = csv {
             if let Err(f) = w.finish() {
-                return Err(e.context(format!("(flushing telemetry.csv failed too: {f})")));
+                return Err(e.context(format!("(flushing {file} failed too: {f})")));
             }
         }
         return Err(e);
@@ -331,7 +334,7 @@ fn plant_loop(
     let wall_time_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
     if let Some(w) = csv {
-        w.finish().context("flushing telemetry.csv")?;
+        w.finish().with_context(|| format!("flushing {file}"))?;
     }
     let (command_hash, telemetry_hash) = hashes.finish();
     Ok(LoopOut {

@@ -75,6 +75,274 @@ impl Hashes {
     }
 }
 
+/// Number of telemetry columns ([`CSV_HEADER`]).
+pub const COLUMNS: usize = 41;
+
+/// One telemetry value: how it is stored (CSV text, Parquet type).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Cell {
+    /// An integer (frame number, flag sets, mode): INT64.
+    Int(i64),
+    /// The time, written as plain decimal in the CSV: DOUBLE.
+    Time(f64),
+    /// Any other value: DOUBLE.
+    Real(f64),
+}
+
+/// The telemetry row of one frame, in [`CSV_HEADER`]'s order: the one definition both the CSV
+/// and the Parquet writer use.
+pub fn record(s: &SensorFrame, c: &CommandFrame, t: &TruthFrame) -> [Cell; COLUMNS] {
+    let mta: f64 = t.mta_actual.iter().sum();
+    let mut row = [Cell::Int(0); COLUMNS];
+    let mut k = 0;
+    let mut put = |v: Cell| {
+        row[k] = v;
+        k += 1;
+    };
+    put(Cell::Int(t.frame as i64));
+    put(Cell::Time(t.time));
+    for v in t
+        .accel_lorf
+        .iter()
+        .chain(&t.omega_dot)
+        .chain(&t.delta_omega)
+        .chain(&t.euler)
+        .chain(&t.drag_lorf)
+        .chain([&t.density, &t.altitude, &c.ita_thrust, &t.ita_actual, &mta])
+        .chain(&s.grad_linear)
+        .chain(&s.grad_angular)
+    {
+        put(Cell::Real(*v));
+    }
+    for v in [s.valid, s.stu_unit, c.mode, c.health] {
+        put(Cell::Int(i64::from(v)));
+    }
+    // As flown: the torquers' dipole and the field (zero in the MTA design), and the J2000
+    // position (where in the orbit).
+    for v in t.mtq_actual.iter().chain(&t.field_body).chain(&t.position) {
+        put(Cell::Real(*v));
+    }
+    row
+}
+
+/// The telemetry file format (`--telemetry-format`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum TelemetryFormat {
+    /// `telemetry.csv`: text, shortest round-trip digits.
+    #[default]
+    Csv,
+    /// `telemetry.parquet`: the same columns as typed Parquet columns (INT64, DOUBLE), row
+    /// groups of 65,536 rows, plain and dictionary encodings, uncompressed (the build has no
+    /// codec): pandas, polars, pyarrow and MATLAB read it.
+    Parquet,
+}
+
+impl TelemetryFormat {
+    /// The file name in the results folder.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            TelemetryFormat::Csv => "telemetry.csv",
+            TelemetryFormat::Parquet => "telemetry.parquet",
+        }
+    }
+
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TelemetryFormat::Csv => "csv",
+            TelemetryFormat::Parquet => "parquet",
+        }
+    }
+}
+
+/// A telemetry writer of either format, one row every `every` frames.
+pub enum TelemetryWriter {
+    /// CSV.
+    Csv(CsvWriter),
+    /// Parquet (boxed: the file writer's state is large beside the CSV's buffer).
+    Parquet(Box<ParquetWriter>),
+}
+
+impl TelemetryWriter {
+    /// Create the format's file in `dir`.
+    pub fn create(dir: &Path, every: u64, format: TelemetryFormat) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let path = dir.join(format.file_name());
+        let w = match format {
+            TelemetryFormat::Csv => CsvWriter::create(&path, every).map(Self::Csv),
+            TelemetryFormat::Parquet => {
+                ParquetWriter::create(&path, every).map(|w| Self::Parquet(Box::new(w)))
+            }
+        };
+        w.with_context(|| format!("creating {}", path.display()))
+    }
+
+    /// Write frame i if it is on the decimation grid.
+    pub fn row(
+        &mut self,
+        s: &SensorFrame,
+        c: &CommandFrame,
+        t: &TruthFrame,
+    ) -> std::io::Result<()> {
+        match self {
+            Self::Csv(w) => w.row(s, c, t),
+            Self::Parquet(w) => w.row(s, c, t),
+        }
+    }
+
+    /// Flush and close.
+    pub fn finish(self) -> std::io::Result<()> {
+        match self {
+            Self::Csv(w) => w.finish(),
+            Self::Parquet(w) => (*w).finish(),
+        }
+    }
+}
+
+/// Rows per Parquet row group (~2.7 MB of values: bounded memory, whatever the run length).
+const ROW_GROUP: usize = 65_536;
+
+/// Parquet writer of the telemetry columns, one row every `every` frames.
+pub struct ParquetWriter {
+    writer: parquet::file::writer::SerializedFileWriter<File>,
+    every: u64,
+    ints: Vec<Vec<i64>>,
+    reals: Vec<Vec<f64>>,
+    rows: usize,
+}
+
+fn parquet_io(e: parquet::errors::ParquetError) -> std::io::Error {
+    std::io::Error::other(e)
+}
+
+impl ParquetWriter {
+    /// Create `path` with the schema of [`CSV_HEADER`] (INT64 for the integer columns, DOUBLE
+    /// for the others, all required).
+    pub fn create(path: &Path, every: u64) -> std::io::Result<Self> {
+        use parquet::basic::{Repetition, Type as Physical};
+        use parquet::file::properties::WriterProperties;
+        use parquet::schema::types::Type;
+        use std::sync::Arc;
+        let kinds = record(
+            &SensorFrame::default(),
+            &CommandFrame::default(),
+            &TruthFrame::default(),
+        );
+        let mut fields = Vec::with_capacity(COLUMNS);
+        for (name, kind) in CSV_HEADER.split(',').zip(kinds) {
+            let physical = match kind {
+                Cell::Int(_) => Physical::INT64,
+                Cell::Time(_) | Cell::Real(_) => Physical::DOUBLE,
+            };
+            fields.push(Arc::new(
+                Type::primitive_type_builder(name, physical)
+                    .with_repetition(Repetition::REQUIRED)
+                    .build()
+                    .map_err(parquet_io)?,
+            ));
+        }
+        let schema = Arc::new(
+            Type::group_type_builder("telemetry")
+                .with_fields(fields)
+                .build()
+                .map_err(parquet_io)?,
+        );
+        let props = Arc::new(WriterProperties::builder().build());
+        let file = crate::results::create_file(path)?;
+        let writer = parquet::file::writer::SerializedFileWriter::new(file, schema, props)
+            .map_err(parquet_io)?;
+        let (n_int, n_real) = kinds.iter().fold((0, 0), |(i, r), k| match k {
+            Cell::Int(_) => (i + 1, r),
+            _ => (i, r + 1),
+        });
+        Ok(Self {
+            writer,
+            every: every.max(1),
+            ints: (0..n_int).map(|_| Vec::with_capacity(ROW_GROUP)).collect(),
+            reals: (0..n_real).map(|_| Vec::with_capacity(ROW_GROUP)).collect(),
+            rows: 0,
+        })
+    }
+
+    /// Write frame i if it is on the decimation grid.
+    pub fn row(
+        &mut self,
+        s: &SensorFrame,
+        c: &CommandFrame,
+        t: &TruthFrame,
+    ) -> std::io::Result<()> {
+        if !t.frame.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        let (mut i, mut r) = (0, 0);
+        for v in record(s, c, t) {
+            match v {
+                Cell::Int(x) => {
+                    self.ints[i].push(x);
+                    i += 1;
+                }
+                Cell::Time(x) | Cell::Real(x) => {
+                    self.reals[r].push(x);
+                    r += 1;
+                }
+            }
+        }
+        self.rows += 1;
+        if self.rows == ROW_GROUP {
+            self.flush_group()?;
+        }
+        Ok(())
+    }
+
+    /// Write the buffered rows as one row group, columns in the schema's order.
+    fn flush_group(&mut self) -> std::io::Result<()> {
+        use parquet::data_type::{DoubleType, Int64Type};
+        if self.rows == 0 {
+            return Ok(());
+        }
+        let kinds = record(
+            &SensorFrame::default(),
+            &CommandFrame::default(),
+            &TruthFrame::default(),
+        );
+        let mut group = self.writer.next_row_group().map_err(parquet_io)?;
+        let (mut i, mut r) = (0, 0);
+        for kind in kinds {
+            let mut col = group
+                .next_column()
+                .map_err(parquet_io)?
+                .ok_or_else(|| std::io::Error::other("parquet: fewer columns than the schema"))?;
+            match kind {
+                Cell::Int(_) => {
+                    col.typed::<Int64Type>()
+                        .write_batch(&self.ints[i], None, None)
+                        .map_err(parquet_io)?;
+                    self.ints[i].clear();
+                    i += 1;
+                }
+                Cell::Time(_) | Cell::Real(_) => {
+                    col.typed::<DoubleType>()
+                        .write_batch(&self.reals[r], None, None)
+                        .map_err(parquet_io)?;
+                    self.reals[r].clear();
+                    r += 1;
+                }
+            }
+            col.close().map_err(parquet_io)?;
+        }
+        group.close().map_err(parquet_io)?;
+        self.rows = 0;
+        Ok(())
+    }
+
+    /// Write the last row group and the footer.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.flush_group()?;
+        self.writer.close().map_err(parquet_io)?;
+        Ok(())
+    }
+}
+
 /// CSV writer, one row every `every` frames.
 pub struct CsvWriter {
     out: BufWriter<File>,
@@ -105,26 +373,13 @@ impl CsvWriter {
         // Shortest round-trip digits (`{:e}` without a precision): every value reads back to
         // the same f64 bits, so the CSV is as exact as the frames it came from.
         let o = &mut self.out;
-        write!(o, "{},{}", t.frame, t.time)?;
-        let mta: f64 = t.mta_actual.iter().sum();
-        for v in t
-            .accel_lorf
-            .iter()
-            .chain(&t.omega_dot)
-            .chain(&t.delta_omega)
-            .chain(&t.euler)
-            .chain(&t.drag_lorf)
-            .chain([&t.density, &t.altitude, &c.ita_thrust, &t.ita_actual, &mta])
-            .chain(&s.grad_linear)
-            .chain(&s.grad_angular)
-        {
-            write!(o, ",{v:e}")?;
-        }
-        write!(o, ",{},{},{},{}", s.valid, s.stu_unit, c.mode, c.health)?;
-        // As flown: the torquers' dipole and the field (zero in the MTA design), and the
-        // J2000 position (where in the orbit).
-        for v in t.mtq_actual.iter().chain(&t.field_body).chain(&t.position) {
-            write!(o, ",{v:e}")?;
+        for (k, v) in record(s, c, t).iter().enumerate() {
+            let sep = if k == 0 { "" } else { "," };
+            match v {
+                Cell::Int(i) => write!(o, "{sep}{i}")?,
+                Cell::Time(x) => write!(o, "{sep}{x}")?,
+                Cell::Real(x) => write!(o, "{sep}{x:e}")?,
+            }
         }
         writeln!(o)
     }
@@ -191,6 +446,77 @@ mod tests {
             ("grad_lin_z_m_s2", s.grad_linear[2]),
         ] {
             assert_eq!(col(name).to_bits(), v.to_bits(), "{name}: {v:e}");
+        }
+    }
+
+    #[test]
+    fn parquet_holds_the_csv_columns_to_the_bit_across_row_groups() {
+        use parquet::column::reader::ColumnReader;
+        use parquet::file::reader::{FileReader, SerializedFileReader};
+        let path =
+            std::env::temp_dir().join(format!("dfac-parquet-{}.parquet", std::process::id()));
+        let mut w = ParquetWriter::create(&path, 1).unwrap();
+        // More rows than a row group, with values whose decimal form would round.
+        let n = ROW_GROUP as u64 + 1234;
+        let frame = |i: u64| {
+            let t = TruthFrame {
+                frame: i,
+                time: i as f64 * 0.1,
+                accel_lorf: [(i as f64).sqrt() * 1e-9, -1.0 / (i as f64 + 3.0), 0.0],
+                ..TruthFrame::default()
+            };
+            let s = SensorFrame {
+                valid: (i % 16) as u32,
+                ..SensorFrame::default()
+            };
+            (s, CommandFrame::default(), t)
+        };
+        for i in 0..n {
+            let (s, c, t) = frame(i);
+            w.row(&s, &c, &t).unwrap();
+        }
+        w.finish().unwrap();
+        let reader = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        let md = reader.metadata();
+        assert_eq!(md.file_metadata().num_rows(), n as i64);
+        assert_eq!(md.num_row_groups(), 2);
+        let names: Vec<&str> = CSV_HEADER.split(',').collect();
+        let schema = md.file_metadata().schema_descr();
+        assert_eq!(schema.num_columns(), COLUMNS);
+        for (k, name) in names.iter().enumerate() {
+            assert_eq!(schema.column(k).name(), *name);
+        }
+        let col = |name: &str| names.iter().position(|h| *h == name).unwrap();
+        let (mut a_y, mut valid) = (Vec::new(), Vec::new());
+        for g in 0..md.num_row_groups() {
+            let rg = reader.get_row_group(g).unwrap();
+            match rg.get_column_reader(col("a_y_m_s2")).unwrap() {
+                ColumnReader::DoubleColumnReader(mut r) => {
+                    let mut buf = Vec::new();
+                    r.read_records(usize::MAX, None, None, &mut buf).unwrap();
+                    a_y.extend(buf);
+                }
+                _ => panic!("a_y_m_s2 is not DOUBLE"),
+            }
+            match rg.get_column_reader(col("sensor_valid")).unwrap() {
+                ColumnReader::Int64ColumnReader(mut r) => {
+                    let mut buf = Vec::new();
+                    r.read_records(usize::MAX, None, None, &mut buf).unwrap();
+                    valid.extend(buf);
+                }
+                _ => panic!("sensor_valid is not INT64"),
+            }
+        }
+        std::fs::remove_file(&path).ok();
+        assert_eq!(a_y.len() as u64, n);
+        for i in 0..n {
+            let (_, _, t) = frame(i);
+            assert_eq!(
+                a_y[i as usize].to_bits(),
+                t.accel_lorf[1].to_bits(),
+                "row {i}"
+            );
+            assert_eq!(valid[i as usize], (i % 16) as i64);
         }
     }
 }

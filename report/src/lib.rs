@@ -349,8 +349,10 @@ pub fn analyse<L: Clone + Serialize>(
         write,
         files: vec!["scenario.toml".into()],
     };
-    if out.join("telemetry.csv").exists() {
-        figs.files.push("telemetry.csv".into());
+    for f in ["telemetry.csv", "telemetry.parquet"] {
+        if out.join(f).exists() {
+            figs.files.push(f.into());
+        }
     }
 
     // Fig. 1: along-track drag, time history and root PSD against the acceleration bound in

@@ -540,6 +540,7 @@ fn simulate(
     let opts = RunOptions {
         out_dir: dir.to_path_buf(),
         telemetry_every: 0,
+        telemetry_format: Default::default(),
         progress: false,
     };
     let outcome = runner::closed_loop(&case.scenario, &opts)?;
@@ -775,6 +776,7 @@ fn rerun(
     let opts = RunOptions {
         out_dir: dir.clone(),
         telemetry_every,
+        telemetry_format: Default::default(),
         progress: !quiet,
     };
     let outcome = runner::closed_loop(&case.scenario, &opts).map_err(kept)?;

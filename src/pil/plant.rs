@@ -18,7 +18,7 @@ use super::policy::{CommandPolicy, CommandState};
 use super::{LinkCounters, PlantLink, WallClock, HIST_MAX_NS, WATCH_EVERY};
 use crate::runner::{RunOptions, RunOutcome, GIVE_UP};
 use crate::scenario::Scenario;
-use crate::telemetry::{Columns, CsvWriter, Hashes};
+use crate::telemetry::{Columns, Hashes, TelemetryWriter};
 
 /// Per-frame stamps of the plant, written to `link.csv` after the run.
 #[derive(Clone, Copy, Debug, Default)]
@@ -198,7 +198,7 @@ pub fn plant(
     })
 }
 
-/// telemetry.csv (every `opts.telemetry_every`-th frame) and link.csv of the frames done.
+/// The telemetry file (every `opts.telemetry_every`-th frame) and link.csv of the frames done.
 fn write_plant_files(
     opts: &RunOptions,
     frames: &[(SensorFrame, CommandFrame, TruthFrame)],
@@ -206,13 +206,13 @@ fn write_plant_files(
     latency: &[u64],
 ) -> anyhow::Result<()> {
     if opts.telemetry_every > 0 {
-        let path = opts.out_dir.join("telemetry.csv");
-        let mut w = CsvWriter::create(&path, opts.telemetry_every)
-            .with_context(|| format!("creating {}", path.display()))?;
+        let file = opts.telemetry_format.file_name();
+        let mut w =
+            TelemetryWriter::create(&opts.out_dir, opts.telemetry_every, opts.telemetry_format)?;
         for (s, c, t) in frames {
-            w.row(s, c, t).context("writing telemetry.csv")?;
+            w.row(s, c, t).with_context(|| format!("writing {file}"))?;
         }
-        w.finish().context("flushing telemetry.csv")?;
+        w.finish().with_context(|| format!("flushing {file}"))?;
     }
     write_link_csv(&opts.out_dir.join("link.csv"), stamps, latency)
 }

@@ -35,6 +35,7 @@ pub(super) fn run_scenario(
     let opts = RunOptions {
         out_dir: dir.clone(),
         telemetry_every: 0,
+        telemetry_format: Default::default(),
         progress: false,
     };
     let out = closed_loop(&scn, &opts).unwrap();

@@ -22,6 +22,7 @@ fn command_stream_hash_is_blessed() {
     let opts = RunOptions {
         out_dir: dir.clone(),
         telemetry_every: 0,
+        telemetry_format: Default::default(),
         progress: false,
     };
     let a = closed_loop(&scn, &opts).unwrap();

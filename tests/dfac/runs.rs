@@ -20,6 +20,7 @@ fn same_seed_bit_identical_different_seed_differs() {
     let opts = RunOptions {
         out_dir: dir.clone(),
         telemetry_every: 0,
+        telemetry_format: Default::default(),
         progress: false,
     };
     let a = open_loop(&short(7), &opts).unwrap();
