@@ -156,25 +156,32 @@ impl TelemetryFormat {
 }
 
 /// A telemetry writer of either format, one row every `every` frames.
-pub enum TelemetryWriter {
-    /// CSV.
+pub struct TelemetryWriter {
+    every: u64,
+    sink: Sink,
+}
+
+enum Sink {
     Csv(CsvWriter),
-    /// Parquet (boxed: the file writer's state is large beside the CSV's buffer).
+    /// Boxed: the Parquet file writer's state is large beside the CSV's buffer.
     Parquet(Box<ParquetWriter>),
 }
 
 impl TelemetryWriter {
-    /// Create the format's file in `dir`.
+    /// Create the format's file in `dir`, for one row every `every` frames.
     pub fn create(dir: &Path, every: u64, format: TelemetryFormat) -> anyhow::Result<Self> {
         use anyhow::Context;
         let path = dir.join(format.file_name());
-        let w = match format {
-            TelemetryFormat::Csv => CsvWriter::create(&path, every).map(Self::Csv),
+        let sink = match format {
+            TelemetryFormat::Csv => CsvWriter::create(&path).map(Sink::Csv),
             TelemetryFormat::Parquet => {
-                ParquetWriter::create(&path, every).map(|w| Self::Parquet(Box::new(w)))
+                ParquetWriter::create(&path).map(|w| Sink::Parquet(Box::new(w)))
             }
         };
-        w.with_context(|| format!("creating {}", path.display()))
+        Ok(Self {
+            every: every.max(1),
+            sink: sink.with_context(|| format!("creating {}", path.display()))?,
+        })
     }
 
     /// Write frame i if it is on the decimation grid.
@@ -184,17 +191,20 @@ impl TelemetryWriter {
         c: &CommandFrame,
         t: &TruthFrame,
     ) -> std::io::Result<()> {
-        match self {
-            Self::Csv(w) => w.row(s, c, t),
-            Self::Parquet(w) => w.row(s, c, t),
+        if !t.frame.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        match &mut self.sink {
+            Sink::Csv(w) => w.row(s, c, t),
+            Sink::Parquet(w) => w.row(s, c, t),
         }
     }
 
     /// Flush and close.
     pub fn finish(self) -> std::io::Result<()> {
-        match self {
-            Self::Csv(w) => w.finish(),
-            Self::Parquet(w) => (*w).finish(),
+        match self.sink {
+            Sink::Csv(w) => w.finish(),
+            Sink::Parquet(w) => (*w).finish(),
         }
     }
 }
@@ -202,10 +212,9 @@ impl TelemetryWriter {
 /// Rows per Parquet row group (~2.7 MB of values: bounded memory, whatever the run length).
 const ROW_GROUP: usize = 65_536;
 
-/// Parquet writer of the telemetry columns, one row every `every` frames.
+/// Parquet writer of the telemetry columns.
 pub struct ParquetWriter {
     writer: parquet::file::writer::SerializedFileWriter<File>,
-    every: u64,
     ints: Vec<Vec<i64>>,
     reals: Vec<Vec<f64>>,
     rows: usize,
@@ -218,7 +227,7 @@ fn parquet_io(e: parquet::errors::ParquetError) -> std::io::Error {
 impl ParquetWriter {
     /// Create `path` with the schema of [`CSV_HEADER`] (INT64 for the integer columns, DOUBLE
     /// for the others, all required).
-    pub fn create(path: &Path, every: u64) -> std::io::Result<Self> {
+    pub fn create(path: &Path) -> std::io::Result<Self> {
         use parquet::basic::{Repetition, Type as Physical};
         use parquet::file::properties::WriterProperties;
         use parquet::schema::types::Type;
@@ -257,23 +266,19 @@ impl ParquetWriter {
         });
         Ok(Self {
             writer,
-            every: every.max(1),
             ints: (0..n_int).map(|_| Vec::with_capacity(ROW_GROUP)).collect(),
             reals: (0..n_real).map(|_| Vec::with_capacity(ROW_GROUP)).collect(),
             rows: 0,
         })
     }
 
-    /// Write frame i if it is on the decimation grid.
+    /// Add one frame's row.
     pub fn row(
         &mut self,
         s: &SensorFrame,
         c: &CommandFrame,
         t: &TruthFrame,
     ) -> std::io::Result<()> {
-        if !t.frame.is_multiple_of(self.every) {
-            return Ok(());
-        }
         let (mut i, mut r) = (0, 0);
         for v in record(s, c, t) {
             match v {
@@ -343,33 +348,26 @@ impl ParquetWriter {
     }
 }
 
-/// CSV writer, one row every `every` frames.
+/// CSV writer of the telemetry columns.
 pub struct CsvWriter {
     out: BufWriter<File>,
-    every: u64,
 }
 
 impl CsvWriter {
     /// Create `path` and write the header.
-    pub fn create(path: &Path, every: u64) -> std::io::Result<Self> {
+    pub fn create(path: &Path) -> std::io::Result<Self> {
         let mut out = BufWriter::with_capacity(1 << 20, crate::results::create_file(path)?);
         writeln!(out, "{CSV_HEADER}")?;
-        Ok(Self {
-            out,
-            every: every.max(1),
-        })
+        Ok(Self { out })
     }
 
-    /// Write frame i if it is on the decimation grid.
+    /// Add one frame's row.
     pub fn row(
         &mut self,
         s: &SensorFrame,
         c: &CommandFrame,
         t: &TruthFrame,
     ) -> std::io::Result<()> {
-        if !t.frame.is_multiple_of(self.every) {
-            return Ok(());
-        }
         // Shortest round-trip digits (`{:e}` without a precision): every value reads back to
         // the same f64 bits, so the CSV is as exact as the frames it came from.
         let o = &mut self.out;
@@ -415,7 +413,7 @@ mod tests {
             ..CommandFrame::default()
         };
         let path = std::env::temp_dir().join(format!("dfac-csv-{}.csv", std::process::id()));
-        let mut w = CsvWriter::create(&path, 1).unwrap();
+        let mut w = CsvWriter::create(&path).unwrap();
         w.row(&s, &c, &t).unwrap();
         w.finish().unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
@@ -455,7 +453,7 @@ mod tests {
         use parquet::file::reader::{FileReader, SerializedFileReader};
         let path =
             std::env::temp_dir().join(format!("dfac-parquet-{}.parquet", std::process::id()));
-        let mut w = ParquetWriter::create(&path, 1).unwrap();
+        let mut w = ParquetWriter::create(&path).unwrap();
         // More rows than a row group, with values whose decimal form would round.
         let n = ROW_GROUP as u64 + 1234;
         let frame = |i: u64| {
