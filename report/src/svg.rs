@@ -689,8 +689,8 @@ fn num(v: f64) -> String {
     }
 }
 
-/// Escapes the five XML special characters.
-fn escape(text: &str) -> String {
+/// Escapes the five XML special characters (for text written into SVG or XML).
+pub fn escape(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         match c {

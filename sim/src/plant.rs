@@ -533,6 +533,7 @@ impl Plant {
         };
         // As flown: the field in body axes (truth) and the magnetometer's reading of it. The
         // MTA design has neither (its frames carry zeros, and its frame costs nothing more).
+        let rb: Matrix3<f64> = s.q.to_rotation_matrix().into_inner();
         let mut field_body = Vector3::zeros();
         let mut magnetometer = [0.0; 3];
         if self.magnetometer.is_some() {
@@ -541,7 +542,6 @@ impl Plant {
             } else {
                 self.field.at(t)
             };
-            let rb: Matrix3<f64> = s.q.to_rotation_matrix().into_inner();
             field_body = rb.transpose() * b_inertial;
             if let Some(m) = self.magnetometer.as_mut() {
                 valid |= sensor_valid::MAGNETOMETER;
@@ -564,7 +564,6 @@ impl Plant {
 
         let r_o = lorf(&s.r, &s.v);
         let w_o = orbit_rate(&s.r, &s.v);
-        let rb: Matrix3<f64> = s.q.to_rotation_matrix().into_inner();
         let delta_omega = s.w - rb.transpose() * (w_o * r_o.column(1).into_owned());
         let euler = euler_zyx(&(r_o.transpose() * rb));
         let r_ef = self.earth_rotation(t).transpose() * s.r;

@@ -465,17 +465,12 @@ pub fn run(file: &Path, args: &RunArgs) -> Result<Ran, Failure> {
     prune(&dir, &retained(&c.meta, &mine_rows)).map_err(runtime)?;
     let s = summary::write(&dir, &c.meta, &mine_rows, args.shard).map_err(runtime)?;
     say(&format!(
-        "dfac campaign {}: {} runs{}, {started} in this invocation; {} met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors\n  results in {}",
+        "dfac campaign {}: {} runs{}, {started} in this invocation; {}\n  results in {}",
         c.meta.name,
         mine_rows.len(),
         args.shard
             .map_or(String::new(), |[i, n]| format!(" (shard {i}/{n})")),
-        c.meta.requirements,
-        s.pass,
-        100.0 * s.pass as f64 / s.n.max(1) as f64,
-        100.0 * s.ci.0,
-        100.0 * s.ci.1,
-        s.errors,
+        s.line(&c.meta.requirements),
         dir.display()
     ))?;
     Ok(Ran {
@@ -900,16 +895,11 @@ fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
     }
     let s = summary::write(out, &meta, &all, None).map_err(runtime)?;
     say(&format!(
-        "dfac campaign merge: {} runs of {} from {} folders; {} met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors\n  results in {}",
+        "dfac campaign merge: {} runs of {} from {} folders; {}\n  results in {}",
         all.len(),
         meta.name,
         dirs.len(),
-        meta.requirements,
-        s.pass,
-        100.0 * s.pass as f64 / s.n.max(1) as f64,
-        100.0 * s.ci.0,
-        100.0 * s.ci.1,
-        s.errors,
+        s.line(&meta.requirements),
         out.display()
     ))
 }

@@ -5,7 +5,7 @@
 
 use std::fmt::Write as _;
 
-use crate::report::svg::{Plot, Series};
+use crate::report::svg::{escape as esc, Plot, Series};
 
 const W: f64 = 800.0;
 const H: f64 = 500.0;
@@ -13,13 +13,6 @@ const X0: f64 = 90.0;
 const X1: f64 = 780.0;
 const Y0: f64 = 45.0;
 const Y1: f64 = 435.0;
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
 
 /// The finite range of `v`, widened when it is a point.
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {

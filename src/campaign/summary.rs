@@ -28,6 +28,20 @@ pub struct Headline {
     pub ci: (f64, f64),
 }
 
+impl Headline {
+    /// "`requirements` met in P (x %, 95 % CI a..b %), E errors", for the terminal.
+    pub fn line(&self, requirements: &str) -> String {
+        format!(
+            "{requirements} met in {} ({:.1} %, 95 % CI {:.1}..{:.1} %), {} errors",
+            self.pass,
+            100.0 * self.pass as f64 / self.n.max(1) as f64,
+            100.0 * self.ci.0,
+            100.0 * self.ci.1,
+            self.errors
+        )
+    }
+}
+
 fn put(path: &Path, bytes: impl AsRef<[u8]>) -> anyhow::Result<()> {
     crate::results::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }

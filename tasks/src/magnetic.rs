@@ -18,9 +18,9 @@
 //! m = B x tau / |B|^2,  so that  m x B = tau  (tau . B = 0),
 //!
 //! with m normal to B (no dipole spent along the field, where it makes no torque). The demand
-//! along the field, tau_d . b, is what the magnetic mode cannot do at that instant; it is
-//! returned so the caller can count it, and the embedded models see only the torque actually
-//! commanded, so no state winds up on it. Over the orbit the field turns in body axes (about twice per revolution on
+//! along the field, tau_d . b, is what the magnetic mode cannot do at that instant (returned
+//! for tests and analysis); the embedded models see only the torque actually commanded, so no
+//! state winds up on it. Over the orbit the field turns in body axes (about twice per revolution on
 //! GOCE's near-polar orbit), so each axis is reachable most of the time: near the magnetic
 //! equator the field lies along track (roll is lost), over the poles it is radial (yaw is lost).
 //!
