@@ -389,7 +389,7 @@ enum Command {
         wait_s: f64,
     },
     /// Monte Carlo campaign: dispersed and gridded runs on all cores, resumable, sharded.
-    Campaign(dfac::campaign::CampaignArgs),
+    Campaign(dfac_campaign::CampaignArgs),
     /// Print or check scenarios.
     Scenario {
         /// Write the embedded default scenario to stdout.
@@ -493,7 +493,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Campaign(args) => {
             stop_on_signals(None)?;
-            dfac::campaign::main(args).map_err(|f| Failure(f.code, f.error))
+            dfac_campaign::main(args).map_err(|f| Failure(f.code, f.error))
         }
         Command::Timing(args) => {
             args.validate().map_err(|e| Failure(exit::INPUT, e))?;

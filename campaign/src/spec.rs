@@ -21,7 +21,7 @@ use rand_chacha::ChaCha20Rng;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::scenario::{Overrides, Scenario, ScenarioError};
+use dfac::scenario::{Overrides, Scenario, ScenarioError};
 
 /// A campaign file that cannot be used: the key (of the campaign file, or the scenario key a
 /// dispersion or grid sets) and what is wrong.
@@ -413,7 +413,7 @@ pub struct Meta {
 
 /// `Meta::requirements` of campaign folders written before the as-flown mode.
 fn table1_name() -> String {
-    crate::report::table1::Requirements::Table1
+    dfac::report::table1::Requirements::Table1
         .name()
         .to_string()
 }
@@ -601,7 +601,7 @@ impl Campaign {
             (_, Some(b)) => Some((b.to_string(), "base-scenario.toml".to_string())),
             (Some(s), None) => {
                 let p = path.parent().unwrap_or(Path::new("")).join(s);
-                let t = crate::results::read_input(&p, crate::results::MAX_INPUT_BYTES, false)
+                let t = dfac::results::read_input(&p, dfac::results::MAX_INPUT_BYTES, false)
                     .map_err(|source| CampaignError::Read {
                         path: p.display().to_string(),
                         source,
@@ -1018,7 +1018,7 @@ fn dispersion(n: usize, d: &DispersionSpec, target: Target) -> Result<Dispersion
 /// The campaign file at `path`, loaded and checked ([`Campaign::load`]; `all`: build every
 /// run's scenario too).
 pub fn load_file(path: &Path, all: bool) -> anyhow::Result<Campaign> {
-    let text = crate::results::read_to_string(path).map_err(|e| {
+    let text = dfac::results::read_to_string(path).map_err(|e| {
         anyhow::Error::new(e).context(format!("reading campaign {}", path.display()))
     })?;
     let c = if all {

@@ -23,6 +23,9 @@
 //! `runs/<index>/` (full folders of the failing and the k worst runs), and when every index
 //! of the shard is done `results.csv`, `results.parquet`, `campaign.md`, `figures/`.
 
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+
 pub mod rows;
 pub mod slurm;
 pub mod spec;
@@ -41,12 +44,12 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use crate::results;
-use crate::runner::{self, RunOptions};
+use dfac::results;
+use dfac::runner::{self, RunOptions};
 pub use rows::{Metrics, Row, Status};
 pub use spec::{Campaign, CampaignError, Case, Meta};
 
-/// A failure with the exit code it maps to (`crate::exit`).
+/// A failure with the exit code it maps to (`dfac::exit`).
 #[derive(Debug)]
 pub struct Failure {
     /// Exit code.
@@ -65,17 +68,17 @@ impl Failure {
 /// fails with an I/O error, which alone would be a run-time failure).
 fn input(e: anyhow::Error) -> Failure {
     // A stop met while checking the input is a stop.
-    if let Some(i) = crate::exit::interrupted(&e) {
+    if let Some(i) = dfac::exit::interrupted(&e) {
         return Failure::new(i.exit_code(), e);
     }
     Failure::new(
-        crate::exit::INPUT,
-        anyhow::Error::new(crate::exit::BadInput(format!("{e:#}"))),
+        dfac::exit::INPUT,
+        anyhow::Error::new(dfac::exit::BadInput(format!("{e:#}"))),
     )
 }
 
 fn runtime(e: anyhow::Error) -> Failure {
-    let code = crate::exit::code(&e, crate::exit::RUNTIME);
+    let code = dfac::exit::code(&e, dfac::exit::RUNTIME);
     Failure::new(code, e)
 }
 
@@ -630,7 +633,7 @@ struct Shared<'a> {
 
 /// What running one case gave.
 enum Ended {
-    Complete(Box<runner::RunOutcome>, Box<crate::report::Summary>),
+    Complete(Box<runner::RunOutcome>, Box<dfac::report::Summary>),
     Failed(anyhow::Error),
     Panicked(String),
 }
@@ -641,7 +644,7 @@ fn simulate(
     c: &Campaign,
     case: &Case,
     dir: &Path,
-) -> anyhow::Result<(runner::RunOutcome, crate::report::Summary)> {
+) -> anyhow::Result<(runner::RunOutcome, dfac::report::Summary)> {
     if c.inject.panic.contains(&case.index) {
         panic!("injected panic in run {} (inject.panic)", case.index);
     }
@@ -655,7 +658,7 @@ fn simulate(
         progress: false,
     };
     let outcome = runner::closed_loop(&case.scenario, &opts)?;
-    let summary = crate::report::summarise(&case.scenario, &outcome, "closed_loop")?;
+    let summary = dfac::report::summarise(&case.scenario, &outcome, "closed_loop")?;
     Ok((outcome, summary))
 }
 
@@ -705,7 +708,7 @@ impl Shared<'_> {
             seed: case.seed,
             params: case.params.clone(),
             status: Status::Error,
-            exit_code: crate::exit::RUNTIME,
+            exit_code: dfac::exit::RUNTIME,
             message: None,
             command_hash: None,
             metrics: None,
@@ -723,7 +726,7 @@ impl Shared<'_> {
                 row.exit_code = if m.table1_pass {
                     0
                 } else {
-                    crate::exit::REQUIREMENT
+                    dfac::exit::REQUIREMENT
                 };
                 row.command_hash = Some(summary.command_hash.clone());
                 let kept_failing = c.meta.retain_failing && !m.table1_pass;
@@ -741,14 +744,14 @@ impl Shared<'_> {
                 if worst || kept_failing {
                     self.keep_folder(i, |tmp| {
                         results::write(&tmp.join("scenario.toml"), case.scenario.to_toml())?;
-                        crate::report::write(&case.scenario, &outcome, tmp, "closed_loop")?;
+                        dfac::report::write(&case.scenario, &outcome, tmp, "closed_loop")?;
                         Ok(())
                     })?;
                 }
                 row.metrics = Some(m);
             }
             Ended::Failed(e) => {
-                if crate::exit::interrupted(&e).is_some()
+                if dfac::exit::interrupted(&e).is_some()
                     || dfac_ipc::process::termination().is_some()
                 {
                     return Ok(false);
@@ -793,13 +796,13 @@ impl Shared<'_> {
                 })?;
             }
         }
-        let exit_code = crate::exit::code(&e, crate::exit::RUNTIME);
+        let exit_code = dfac::exit::code(&e, dfac::exit::RUNTIME);
         let row = Row {
             index: i,
             cell,
             seed,
             params,
-            status: if exit_code == crate::exit::REENTRY {
+            status: if exit_code == dfac::exit::REENTRY {
                 Status::Reentry
             } else {
                 Status::Error
@@ -877,7 +880,7 @@ fn rerun(
     let staging = results::Staging::begin(target, unique, force).map_err(runtime)?;
     let dir = staging.dir().to_path_buf();
     let kept = |e: anyhow::Error| {
-        let code = crate::exit::code(&e, crate::exit::RUNTIME);
+        let code = dfac::exit::code(&e, dfac::exit::RUNTIME);
         let _ = results::mark_incomplete(&dir, &format!("{e:#}"), code);
         Failure::new(
             code,
@@ -900,7 +903,7 @@ fn rerun(
     };
     let outcome = runner::closed_loop(&case.scenario, &opts).map_err(kept)?;
     let summary =
-        crate::report::write(&case.scenario, &outcome, &dir, "closed_loop").map_err(kept)?;
+        dfac::report::write(&case.scenario, &outcome, &dir, "closed_loop").map_err(kept)?;
     // A stop before the results are complete leaves them incomplete (as `dfac run`).
     if let Err(i) = dfac_ipc::process::check() {
         return Err(kept(anyhow::Error::new(i).context("writing the report")));
@@ -920,7 +923,7 @@ fn rerun(
     ))?;
     if !m.table1_pass {
         return Err(Failure::new(
-            crate::exit::REQUIREMENT,
+            dfac::exit::REQUIREMENT,
             anyhow::anyhow!("{} not met in run {index}", summary.requirements.name()),
         ));
     }
@@ -934,7 +937,7 @@ fn copy_folder(from: &Path, to: &Path) -> anyhow::Result<()> {
     for e in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
         let e = e?;
         if !e.file_type()?.is_file() {
-            return Err(anyhow::Error::new(crate::exit::BadInput(format!(
+            return Err(anyhow::Error::new(dfac::exit::BadInput(format!(
                 "refusing {}: not a regular file (a link is never followed)",
                 e.path().display()
             ))));

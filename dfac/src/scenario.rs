@@ -12,7 +12,7 @@ use dfac_sim::config::SolarPreset;
 use dfac_sim::{PlantConfig, SimError};
 
 /// The embedded default scenario.
-pub const DEFAULT_TOML: &str = include_str!("../scenarios/default.toml");
+pub const DEFAULT_TOML: &str = include_str!("../../scenarios/default.toml");
 
 /// A whole scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -777,7 +777,7 @@ mod tests {
             "{e}"
         );
         // The ideal-knowledge scenario shipped beside the default loads.
-        let text = include_str!("../scenarios/ideal-knowledge.toml");
+        let text = include_str!("../../scenarios/ideal-knowledge.toml");
         let s =
             Scenario::load(Some((text, "ideal-knowledge.toml")), &Overrides::default()).unwrap();
         assert_eq!(s.plant.spacecraft.mass_kg, s.dfac.nominal.mass_kg);

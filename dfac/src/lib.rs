@@ -5,7 +5,6 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
-pub mod campaign;
 pub mod exit;
 pub mod flight;
 pub mod link;

@@ -43,7 +43,7 @@ impl Headline {
 }
 
 fn put(path: &Path, bytes: impl AsRef<[u8]>) -> anyhow::Result<()> {
-    crate::results::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+    dfac::results::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 /// The parameter columns: the grid's keys, the dispersed keys.

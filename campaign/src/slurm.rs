@@ -189,7 +189,7 @@ pub fn write(a: &SlurmArgs) -> Result<(), Failure> {
         ("submit.sh", &submit),
     ] {
         let p = scripts.join(f);
-        crate::results::write(&p, text)
+        dfac::results::write(&p, text)
             .with_context(|| format!("writing {}", p.display()))
             .map_err(runtime)?;
         use std::os::unix::fs::PermissionsExt as _;

@@ -7,8 +7,8 @@ use std::sync::Arc;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use crate::report::table1::{Band, Variable};
-use crate::report::Summary;
+use dfac::report::table1::{Band, Variable};
+use dfac::report::Summary;
 
 const AXES: [&str; 3] = ["x", "y", "z"];
 
@@ -228,7 +228,7 @@ pub fn write_row(dir: &Path, fingerprint: &str, row: &Row) -> anyhow::Result<()>
         ..row.clone()
     };
     let text = serde_json::to_string(&row)? + "\n";
-    crate::results::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    dfac::results::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("renaming {}", tmp.display()))?;
     Ok(())
 }
@@ -261,7 +261,7 @@ pub fn read_rows(
         if p.extension().and_then(|x| x.to_str()) != Some("json") {
             continue; // a temporary file left by a stop: its run is not done
         }
-        let text = crate::results::read_to_string(&p).map_err(|e| refused(&p, &e.to_string()))?;
+        let text = dfac::results::read_to_string(&p).map_err(|e| refused(&p, &e.to_string()))?;
         let row: Row =
             serde_json::from_str(&text).map_err(|e| refused(&p, &format!("not a row: {e}")))?;
         check_row(&p, &row, fingerprint, total)?;
@@ -272,7 +272,7 @@ pub fn read_rows(
 
 /// A row file refused as bad input, naming it and why.
 fn refused(p: &Path, why: &str) -> anyhow::Error {
-    anyhow::Error::new(crate::exit::BadInput(format!(
+    anyhow::Error::new(dfac::exit::BadInput(format!(
         "refusing {}: {why}",
         p.display()
     )))
@@ -495,7 +495,7 @@ impl Table {
                 .build()?,
         );
         let props = Arc::new(WriterProperties::builder().build());
-        let file = crate::results::create_file(path)
+        let file = dfac::results::create_file(path)
             .with_context(|| format!("creating {}", path.display()))?;
         let mut writer = SerializedFileWriter::new(file, schema, props)?;
         let mut group = writer.next_row_group()?;

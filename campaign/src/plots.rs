@@ -5,7 +5,7 @@
 
 use std::fmt::Write as _;
 
-use crate::report::svg::{escape as esc, Plot, Series};
+use dfac::report::svg::{escape as esc, Plot, Series};
 
 const W: f64 = 800.0;
 const H: f64 = 500.0;
