@@ -40,17 +40,14 @@ fn recorded(user: Option<&str>) -> (DfacTasks, Vec<SensorFrame>) {
     let mut tasks = DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
     let (mut s, _) = plant.initial();
     let mut frames = Vec::with_capacity((WARM + REC) as usize);
-    {
-        let mut view = Bus::default();
-        let mut wired = flight::wire(&mut tasks);
-        let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
-        let mut bus = Bus::default();
+    flight::with_tasks(&mut tasks, flight::FLIGHT_PERIOD, |dfac| {
         for _ in 0..WARM + REC {
             frames.push(s);
-            let c = flight::step(&mut exec, &mut bus, &s);
+            let c = dfac.step(&s);
             s = plant.step(&c).0;
         }
-    }
+    })
+    .unwrap();
     let start = DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
     (start, frames)
 }
@@ -144,19 +141,18 @@ fn one_task(start: &DfacTasks, frames: &[SensorFrame], which: usize, releases: u
 
 /// The task set on the lockstep executive (wall time per task measured, as in `dfac run`).
 fn on_executive(t: &mut DfacTasks, frames: &[SensorFrame], timed_from: usize) -> (f64, Duration) {
-    let mut view = Bus::default();
-    let mut wired = flight::wire(t);
-    let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
-    let mut bus = Bus::default();
-    let mut sum = 0.0;
-    let mut t0 = Instant::now();
-    for (k, s) in frames.iter().enumerate() {
-        if k == timed_from {
-            t0 = Instant::now();
+    flight::with_tasks(t, flight::FLIGHT_PERIOD, |dfac| {
+        let mut sum = 0.0;
+        let mut t0 = Instant::now();
+        for (k, s) in frames.iter().enumerate() {
+            if k == timed_from {
+                t0 = Instant::now();
+            }
+            sum += black_box(dfac.step(s)).ita_thrust;
         }
-        sum += black_box(flight::step(&mut exec, &mut bus, s)).ita_thrust;
-    }
-    (sum, t0.elapsed())
+        (sum, t0.elapsed())
+    })
+    .unwrap()
 }
 
 /// Time `iters` frames after the warm-up, a fresh copy of the task set replaying the recording

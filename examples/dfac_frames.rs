@@ -12,13 +12,11 @@ use dfac_ipc::SensorFrame;
 use dfac_sim::config::SolarPreset;
 use dfac_tasks::{Bus, DfacTasks};
 
-type Exec<'b> = dfac_executive::Executive<'b, Bus, dfac_executive::Lockstep, { flight::CAPACITY }>;
-
 #[inline(never)]
-fn replay(e: &mut Exec<'_>, bus: &mut Bus, frames: &[SensorFrame]) -> f64 {
+fn replay(dfac: &mut flight::Dfac<'_, '_>, frames: &[SensorFrame]) -> f64 {
     let mut sum = 0.0;
     for s in frames {
-        sum += std::hint::black_box(flight::step(e, bus, s)).ita_thrust;
+        sum += std::hint::black_box(dfac.step(s)).ita_thrust;
     }
     sum
 }
@@ -84,19 +82,15 @@ fn main() {
     let cfg = scn.dfac_config().expect("dfac config");
     let mut plant = dfac_sim::Plant::new(&scn.plant, scn.run.seed).expect("plant");
     let mut frames = Vec::with_capacity(warm + n);
-    {
-        let mut tasks = DfacTasks::new(&cfg).expect("dfac");
-        let mut view = Bus::default();
-        let mut wired = flight::wire(&mut tasks);
-        let mut e = flight::lockstep(flight::table(&mut wired, &mut view).expect("table"));
-        let mut bus = Bus::default();
+    flight::with_dfac(&cfg, |dfac| {
         let (mut s, _) = plant.initial();
         for _ in 0..warm + n {
             frames.push(s);
-            let c = flight::step(&mut e, &mut bus, &s);
+            let c = dfac.step(&s);
             s = plant.step(&c).0;
         }
-    }
+    })
+    .expect("dfac");
     if hand {
         let mut h = Hand {
             tasks: DfacTasks::new(&cfg).expect("dfac"),
@@ -112,13 +106,11 @@ fn main() {
         return;
     }
     // Warm a fresh DFAC over the first hour uncounted, then count n frames.
-    let mut tasks = DfacTasks::new(&cfg).expect("dfac");
-    let mut view = Bus::default();
-    let mut wired = flight::wire(&mut tasks);
-    let mut e = flight::lockstep(flight::table(&mut wired, &mut view).expect("table"));
-    let mut bus = Bus::default();
-    for f in &frames[..warm] {
-        flight::step(&mut e, &mut bus, f);
-    }
-    println!("{}", replay(&mut e, &mut bus, &frames[warm..]));
+    flight::with_dfac(&cfg, |dfac| {
+        for f in &frames[..warm] {
+            dfac.step(f);
+        }
+        println!("{}", replay(dfac, &frames[warm..]));
+    })
+    .expect("dfac");
 }

@@ -58,31 +58,27 @@ fn dfac_task_set_allocates_nothing_after_start_up() {
     let (mut s, _) = plant.initial();
     // Record a stream first (the plant may allocate; it is not flight code).
     let mut frames = Vec::with_capacity(3000);
-    flight::with_dfac(&cfg, |step| {
+    flight::with_dfac(&cfg, |d| {
         for _ in 0..3000 {
             frames.push(s);
-            let c = step(&s);
+            let c = d.step(&s);
             s = plant.step(&c).0;
         }
     })
     .unwrap();
-    let mut tasks = dfac_tasks::DfacTasks::new(&cfg).unwrap();
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = flight::wire(&mut tasks);
-    let mut exec = flight::lockstep(flight::table(&mut wired, &mut view).unwrap());
-    let mut bus = dfac_tasks::Bus::default();
-    counting(true);
-    let mut sum = 0.0;
-    for f in &frames {
-        sum += flight::step(&mut exec, &mut bus, f).ita_thrust;
-    }
-    counting(false);
+    let ((sum, report), _) = flight::with_dfac(&cfg, |d| {
+        counting(true);
+        let mut sum = 0.0;
+        for f in &frames {
+            sum += d.step(f).ita_thrust;
+        }
+        counting(false);
+        (sum, d.report())
+    })
+    .unwrap();
     assert!(sum > 0.0);
-    assert_eq!(
-        exec.evidence().groups[0].releases,
-        300,
-        "the LET correction ran"
-    );
+    // Group 0 is the frame's direct tasks; group 1 the 1 Hz LET correction.
+    assert_eq!(report.groups[1].releases, 300, "the LET correction ran");
     assert_eq!(
         allocs(),
         0,
@@ -122,11 +118,6 @@ fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
     let run = format!("alloc-{}", std::process::id());
     let scn = dfac::scenario::Scenario::default_scenario();
     let mut plant = dfac_sim::Plant::new(&scn.plant, 3).unwrap();
-    let mut tasks = dfac_tasks::DfacTasks::new(&scn.dfac_config().unwrap()).unwrap();
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = dfac::flight::wire(&mut tasks);
-    let mut exec = dfac::flight::lockstep(dfac::flight::table(&mut wired, &mut view).unwrap());
-    let mut bus = dfac_tasks::Bus::default();
     let p = PlantSide::plant(&run, Link::WallClock).unwrap();
     let c = ControllerSide::controller(&run, Link::WallClock).unwrap();
     let monitor = Monitor::open(&run, "alloc").unwrap();
@@ -136,58 +127,61 @@ fn wall_clock_link_operations_allocate_nothing_of_ours_after_start_up() {
     let dir = std::env::temp_dir().join(format!("dfac-alloc-{}", std::process::id()));
     let mut rec =
         dfac::replay::BackgroundRecorder::create(&dir.join("log"), &scn.to_toml()).unwrap();
-    let (mut s, mut t) = plant.initial();
-    // Allocations of (the three publishes, everything else) over the counted frames.
-    let (mut publishes, mut ours) = (0usize, 0usize);
-    let mut applied = 0u64;
-    let mut frame = |count: bool| {
-        counting(count);
-        let mut mark = allocs();
-        let mut take = |publish: bool| {
-            let now = allocs();
-            if publish {
-                publishes += now - mark;
-            } else {
-                ours += now - mark;
-            }
-            mark = now;
+    dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |d| {
+        let (mut s, mut t) = plant.initial();
+        // Allocations of (the three publishes, everything else) over the counted frames.
+        let (mut publishes, mut ours) = (0usize, 0usize);
+        let mut applied = 0u64;
+        let mut frame = |count: bool| {
+            counting(count);
+            let mut mark = allocs();
+            let mut take = |publish: bool| {
+                let now = allocs();
+                if publish {
+                    publishes += now - mark;
+                } else {
+                    ours += now - mark;
+                }
+                mark = now;
+            };
+            p.publish_telemetry(&t, 1).unwrap();
+            take(true);
+            p.send_from(&s, 1).unwrap();
+            take(true);
+            let got = c.drain().unwrap().newest.expect("sensor frame");
+            let cmd = d.step(&got.frame);
+            rec.push(dfac::replay::Record {
+                kind: dfac::replay::Kind::Measured,
+                sensors: got.frame,
+                command: cmd,
+            });
+            let _ = watch.state();
+            take(false);
+            c.send_from(&cmd, got.stamp.origin_ns).unwrap();
+            take(true);
+            let back = p.drain().unwrap().newest.expect("command");
+            take(false);
+            counting(false);
+            applied += back.frame.frame;
+            (s, t) = plant.step(&back.frame);
+            while monitor.try_next().unwrap().is_some() {}
         };
-        p.publish_telemetry(&t, 1).unwrap();
-        take(true);
-        p.send_from(&s, 1).unwrap();
-        take(true);
-        let got = c.drain().unwrap().newest.expect("sensor frame");
-        let cmd = dfac::flight::step(&mut exec, &mut bus, &got.frame);
-        rec.push(dfac::replay::Record {
-            kind: dfac::replay::Kind::Measured,
-            sensors: got.frame,
-            command: cmd,
-        });
-        let _ = watch.state();
-        take(false);
-        c.send_from(&cmd, got.stamp.origin_ns).unwrap();
-        take(true);
-        let back = p.drain().unwrap().newest.expect("command");
-        take(false);
-        counting(false);
-        applied += back.frame.frame;
-        (s, t) = plant.step(&back.frame);
-        while monitor.try_next().unwrap().is_some() {}
-    };
-    // Warm-up, not counted (allocs() only moves while counting).
-    for _ in 0..200 {
-        frame(false);
-    }
-    for _ in 0..2000 {
-        frame(true);
-    }
-    assert!(applied > 0);
-    assert_eq!(ours, 0, "our part of the link allocated during 2000 frames");
-    assert_eq!(
-        publishes,
-        3 * 2000,
-        "iceoryx2: one allocation per published sample"
-    );
+        // Warm-up, not counted (allocs() only moves while counting).
+        for _ in 0..200 {
+            frame(false);
+        }
+        for _ in 0..2000 {
+            frame(true);
+        }
+        assert!(applied > 0);
+        assert_eq!(ours, 0, "our part of the link allocated during 2000 frames");
+        assert_eq!(
+            publishes,
+            3 * 2000,
+            "iceoryx2: one allocation per published sample"
+        );
+    })
+    .unwrap();
     rec.finish().unwrap();
     std::fs::remove_dir_all(dir).ok();
 }

@@ -1,14 +1,17 @@
 //! The DFAC's task set on the executive: the one place where the schedule table of
-//! `dfac_tasks::dfac::schedule` becomes a task table, for every command that runs the DFAC
-//! (`run`, `pil` controller in lockstep and on the wall clock, `replay`, `timing`).
+//! `dfac_tasks::dfac::schedule` becomes a task table and an executive configuration, for every
+//! command that runs the DFAC (`run`, `pil` controller in lockstep and on the wall clock,
+//! `replay`, `timing`, `wcet`): [`config`] (period and chain deadline), [`declare`] /
+//! [`table`] (the rows), [`Dfac`] / [`with_dfac`] (the set on its lockstep executive).
 
 use std::time::Duration;
 
 use anyhow::Context;
 use dfac_executive::{
-    Clock, Config, CpuTime, Executive, LetIo, OnError, Task, TaskError, TaskSpec, TaskTable,
+    Config, CpuTime, Executive, FramePeriod, LetIo, Lockstep, OnError, Task, TaskError, TaskSpec,
+    TaskTable,
 };
-use dfac_ipc::CommandFrame;
+use dfac_ipc::{CommandFrame, SensorFrame};
 use dfac_tasks::dfac::{Fault, Ml3CorrectionTask, OnFault, TaskDecl, N_TASKS};
 use dfac_tasks::{Bus, DfacTask, DfacTasks};
 
@@ -90,59 +93,119 @@ pub fn table<'b>(
         .context("building the DFAC's task table")
 }
 
-/// The executive of a lockstep run on `table`: wall time per task only (thread CPU time
-/// costs a system call per task, ~0.2 us here, comparable to a DFAC task; `dfac timing`
-/// measures it).
-pub fn lockstep<'b>(
-    table: TaskTable<'b, Bus, CAPACITY>,
-) -> Executive<'b, Bus, dfac_executive::Lockstep, CAPACITY> {
-    let period = Config::default().period.get();
-    let config = Config {
-        cpu_time: CpuTime::Off,
+/// The configuration of every executive that runs the flight software, or a process of a
+/// run beside it: the frame period and the 10 Hz chain's constrained deadline
+/// ([`CHAIN_DEADLINE_FRACTION`] of it). The callers set only what their clock decides (CPU
+/// time, overrun policy, evidence sizes) on top.
+pub fn config(period: Duration) -> anyhow::Result<Config> {
+    Ok(Config {
+        period: FramePeriod::new(period).map_err(|e| anyhow::anyhow!("frame period: {e:?}"))?,
         chain_deadline: Some(period.mul_f64(CHAIN_DEADLINE_FRACTION)),
         ..Config::default()
-    };
-    let mut exec = Executive::new(table, dfac_executive::Lockstep::new(), config);
-    exec.start();
-    exec
+    })
 }
 
-/// One DFAC frame on `exec`: the sensor frame in, the command out (the safe-mode command once
-/// a task's fault latched safe mode).
-#[inline]
-pub fn step<C: Clock>(
-    exec: &mut Executive<'_, Bus, C, CAPACITY>,
-    bus: &mut Bus,
-    s: &dfac_ipc::SensorFrame,
-) -> CommandFrame {
-    bus.sensors = *s;
-    let o = exec.run_frame(bus);
-    if o.safe_mode {
-        bus.safe
-    } else {
-        bus.command
+/// The flight frame, s: the period of a lockstep executive (the plant's frame releases it).
+pub const FLIGHT_PERIOD: Duration = Duration::from_millis(100);
+
+/// The DFAC's task set on its lockstep executive: the flight software as every command runs it
+/// (released by the plant's frame in `run`, by the link in a PIL controller, by the log in
+/// `replay`). Wall time per task only: thread CPU time costs a system call per task (~0.2 us
+/// here, comparable to a DFAC task); `dfac timing` measures it.
+pub struct Dfac<'e, 'a> {
+    exec: &'e mut Executive<'a, Bus, Lockstep, CAPACITY>,
+    bus: &'e mut Bus,
+}
+
+impl<'a> Dfac<'_, 'a> {
+    /// One DFAC frame: the sensor frame in, the command out (the safe-mode command once a
+    /// task's fault latched safe mode).
+    #[inline]
+    pub fn step(&mut self, s: &SensorFrame) -> CommandFrame {
+        self.bus.sensors = *s;
+        let o = self.exec.run_frame(self.bus);
+        if o.safe_mode {
+            self.bus.safe
+        } else {
+            self.bus.command
+        }
+    }
+
+    /// The safe-mode command of frame `frame` at time `time` (ITA at the last good thrust,
+    /// MTAs zero), for a controller that lost its plant or a replayed safe-mode record.
+    pub fn safe(&self, frame: u64, time: f64) -> CommandFrame {
+        dfac_tasks::dfac::safe_command(&self.bus.command, frame, time)
+    }
+
+    /// Injects an overrun (`--overrun`).
+    pub fn inject(&mut self, o: &Overrun) -> anyhow::Result<()> {
+        self.exec
+            .inject(&o.task, Duration::from_secs_f64(o.ms * 1e-3), o.frame)
+            .map_err(|e| anyhow::anyhow!("--overrun {}: {e}", o.task))
+    }
+
+    /// Runs `body` with the LET correction on a thread of its own, below `preemption`'s
+    /// dispatcher priority (see [`Executive::run_preemptive`]).
+    pub fn run_preemptive<R>(
+        &mut self,
+        preemption: dfac_executive::Preemption,
+        body: impl FnOnce(&mut Dfac<'_, 'a>) -> R,
+    ) -> (R, Vec<dfac_executive::rt::RtReport>) {
+        let Dfac { exec, bus } = self;
+        exec.run_preemptive(preemption, |exec| body(&mut Dfac { exec, bus }))
+    }
+
+    /// Its timing evidence so far.
+    pub fn report(&self) -> dfac_executive::TimingReport {
+        self.exec.report()
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &Config {
+        self.exec.config()
     }
 }
 
-/// The number of DFAC tasks (for tests and reports).
-pub const DFAC_TASKS: usize = N_TASKS;
-
-/// Runs `body` with a step function of a fresh DFAC (its task set on a lockstep executive),
+/// Runs `body` with a fresh DFAC (its task set on a lockstep executive of the flight frame),
 /// and gives back the result and the tasks (for their counters and states) afterwards.
 pub fn with_dfac<R>(
     cfg: &dfac_tasks::DfacConfig,
-    body: impl FnOnce(&mut dyn FnMut(&dfac_ipc::SensorFrame) -> CommandFrame) -> R,
+    body: impl FnOnce(&mut Dfac<'_, '_>) -> R,
+) -> anyhow::Result<(R, DfacTasks)> {
+    with_dfac_at(cfg, FLIGHT_PERIOD, body)
+}
+
+/// [`with_dfac`] on an executive of frame period `period` (a wall-clock PIL controller's: its
+/// chain deadline is then the run's).
+pub fn with_dfac_at<R>(
+    cfg: &dfac_tasks::DfacConfig,
+    period: Duration,
+    body: impl FnOnce(&mut Dfac<'_, '_>) -> R,
 ) -> anyhow::Result<(R, DfacTasks)> {
     let mut tasks = DfacTasks::new(cfg).context("building the DFAC")?;
-    let mut view = Bus::default();
-    let r = {
-        let mut wired = wire(&mut tasks);
-        let mut exec = lockstep(table(&mut wired, &mut view)?);
-        let mut bus = Bus::default();
-        let mut step = |s: &dfac_ipc::SensorFrame| step(&mut exec, &mut bus, s);
-        body(&mut step)
-    };
+    let r = with_tasks(&mut tasks, period, body)?;
     Ok((r, tasks))
+}
+
+/// [`with_dfac_at`] on tasks of the caller's (a benchmark's copy of a task set's state).
+pub fn with_tasks<R>(
+    tasks: &mut DfacTasks,
+    period: Duration,
+    body: impl FnOnce(&mut Dfac<'_, '_>) -> R,
+) -> anyhow::Result<R> {
+    let mut view = Bus::default();
+    let config = Config {
+        cpu_time: CpuTime::Off,
+        ..config(period)?
+    };
+    let mut wired = wire(tasks);
+    let mut exec = Executive::new(table(&mut wired, &mut view)?, Lockstep::new(), config);
+    exec.start();
+    let mut bus = Bus::default();
+    Ok(body(&mut Dfac {
+        exec: &mut exec,
+        bus: &mut bus,
+    }))
 }
 
 /// An overrun to inject (`--overrun`).

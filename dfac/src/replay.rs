@@ -360,22 +360,20 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
     let scn =
         crate::scenario::Scenario::load(Some((&log.scenario, "log scenario")), &Default::default())
             .context("the scenario stored in the log")?;
-    let mut tasks = dfac_tasks::DfacTasks::new(&scn.dfac_config()?)?;
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = crate::flight::wire(&mut tasks);
-    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
-    let mut bus = dfac_tasks::Bus::default();
-    let mut first_difference = None;
-    for r in &log.records {
-        let (s, recorded) = (&r.sensors, &r.command);
-        let c = match r.kind {
-            Kind::Measured | Kind::Predicted => crate::flight::step(&mut exec, &mut bus, s),
-            Kind::Safe => dfac_tasks::dfac::safe_command(&bus.command, s.frame, s.time),
-        };
-        if c.as_bytes() != recorded.as_bytes() && first_difference.is_none() {
-            first_difference = Some((s.frame, diff(recorded, &c)));
+    let (first_difference, _) = crate::flight::with_dfac(&scn.dfac_config()?, |dfac| {
+        let mut first = None;
+        for r in &log.records {
+            let (s, recorded) = (&r.sensors, &r.command);
+            let c = match r.kind {
+                Kind::Measured | Kind::Predicted => dfac.step(s),
+                Kind::Safe => dfac.safe(s.frame, s.time),
+            };
+            if c.as_bytes() != recorded.as_bytes() && first.is_none() {
+                first = Some((s.frame, diff(recorded, &c)));
+            }
         }
-    }
+        first
+    })?;
     Ok(Replay {
         frames: log.records.len(),
         first_difference,

@@ -21,9 +21,9 @@ fn start_up(seed: u64, solar: SolarPreset) -> ([f64; 3], f64, u64, [f64; 3], [f6
     let (mut during, mut after) = ([0.0f64; 3], 0.0f64);
     let mut handover = None;
     let mut grad_err = [0.0; 3];
-    let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+    let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |d| {
         for i in 0..30_000u64 {
-            let c = step(&s);
+            let c = d.step(&s);
             let acquiring = c.mode == mode::ACQUISITION;
             assert_eq!(acquiring, c.health & health::ACQUISITION != 0);
             if acquiring {
@@ -88,9 +88,9 @@ fn disabled_acquisition_keeps_the_fine_sets_from_frame_0() {
     let scn = Scenario::load(Some((text, "off")), &Overrides::default()).unwrap();
     let mut plant = Plant::new(&scn.plant, 1).unwrap();
     let (mut s, _) = plant.initial();
-    let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+    let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |d| {
         for _ in 0..100 {
-            let c = step(&s);
+            let c = d.step(&s);
             assert_eq!(c.mode, mode::DFAC);
             assert_eq!(c.health & (health::ACQUISITION | health::FINE_SHADOW), 0);
             s = plant.step(&c).0;

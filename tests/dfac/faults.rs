@@ -14,9 +14,9 @@ fn gps_outage_and_star_tracker_switch_are_ridden_through() {
     let (mut s, _) = plant.initial();
     let (mut lost, mut missing, mut switched) = (0u32, 0u32, 0u32);
     let mut worst_q: f64 = 0.0;
-    let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+    let ((), dfac) = dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |d| {
         for i in 0..75_000u64 {
-            let c = step(&s);
+            let c = d.step(&s);
             lost += u32::from(c.health & health::GPS_LOST != 0);
             missing += u32::from(c.health & health::STU_MISSING != 0);
             switched += u32::from(c.health & health::STU_SWITCHED != 0);

@@ -61,9 +61,9 @@ proptest! {
         let cfg = scn.dfac_config().unwrap();
         let n = cfg.nominal;
         let max_dipole = n.torquers.map_or(0.0, |t| t.max_dipole);
-        let (r, _) = dfac::flight::with_dfac(&cfg, |step| -> Result<(), TestCaseError> {
+        let (r, _) = dfac::flight::with_dfac(&cfg, |d| -> Result<(), TestCaseError> {
             for s in &frames {
-                let c = step(s);
+                let c = d.step(s);
                 prop_assert!(c.ita_thrust.is_finite() && c.ita_thrust >= n.ita_range[0] && c.ita_thrust <= n.ita_range[1]);
                 prop_assert!(c.mta_thrust.iter().all(|u| u.is_finite() && *u >= 0.0 && *u <= n.mta_max));
                 // The MTA design commands no dipole; as flown, none beyond the rods' range.

@@ -428,3 +428,46 @@ fn wall_clock_pil_matches_lockstep_when_on_time_and_replays_every_fault_exactly(
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// Every executive of a wall-clock PIL run has the run's period, not the flight frame's
+/// 100 ms: the controller's link release and the DFAC's task set stepped in it judge the
+/// 10 Hz chain against 0.2 T of the run's T, the plant's frame against the controller's
+/// offset (its sensor frame must be out before the controller takes it).
+#[test]
+fn wall_clock_pil_executives_have_the_runs_period_and_chain_deadline() {
+    let _wall = super::common::wall_clock();
+    let dir = temp_dir("wall-period");
+    let o = dfac()
+        .args([
+            "pil",
+            "--wall-clock",
+            "--period-ms",
+            "20",
+            "--offset-ms",
+            "8",
+            "--start-delay-ms",
+            "500",
+            "--duration",
+            "4",
+            "--quiet",
+            "--telemetry-every",
+            "0",
+            "--out",
+        ])
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(1), // 4 s: transient only, TABLE 1 not met
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let c = summary(&dir.join("run"), "controller.json");
+    for (name, timing) in [("link release", &c["timing"]), ("DFAC", &c["dfac_tasks"])] {
+        assert_eq!(timing["frame_period_ns"], 20_000_000, "{name}");
+        // Group 0 is the frame's direct tasks: the chain.
+        assert_eq!(timing["groups"][0]["deadline_ns"], 4_000_000, "{name}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -103,9 +103,9 @@ fn a_different_command_is_reported_at_its_frame() {
     let path = dir.join("diff.log");
     let mut rec = Recorder::create(&path, &scn.to_toml()).unwrap();
     let (mut s, _) = plant.initial();
-    dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+    dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |d| {
         for i in 0..50u64 {
-            let mut c = step(&s);
+            let mut c = d.step(&s);
             let next = plant.step(&c).0;
             if i == 37 {
                 c.mta_thrust[3] += 1e-12;
@@ -139,9 +139,9 @@ fn a_log_of_other_frames_is_refused_by_its_fingerprint() {
     let path = dir.join("new.log");
     let mut rec = Recorder::create(&path, &scn.to_toml()).unwrap();
     let (mut s, _) = plant.initial();
-    dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |step| {
+    dfac::flight::with_dfac(&scn.dfac_config().unwrap(), |d| {
         for _ in 0..20 {
-            let c = step(&s);
+            let c = d.step(&s);
             rec.record(&s, &c).unwrap();
             s = plant.step(&c).0;
         }

@@ -2,7 +2,6 @@
 //! sensor frame) or on the wall clock with the [`SensorPolicy`] at each release.
 
 use std::path::Path;
-use std::time::Duration;
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -15,7 +14,6 @@ use dfac_executive::{
 };
 use dfac_ipc::transport::{ControllerSide, Link, PeerState, Wait};
 use dfac_ipc::{CommandFrame, SensorFrame, FRAME_PERIOD_S};
-use dfac_tasks::DfacTasks;
 
 use super::policy::{SensorPolicy, SensorState};
 use super::{LinkCounters, WallClock, HIST_MAX_NS, WATCH_EVERY};
@@ -107,63 +105,58 @@ pub fn lockstep_controller(
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
     let side = ControllerSide::controller(run_id, Link::Lockstep)
         .context("opening the controller's iceoryx2 services")?;
     side.connect(GIVE_UP)
         .context("waiting for the plant process")?;
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = crate::flight::wire(&mut tasks);
-    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
-    let mut bus = dfac_tasks::Bus::default();
     let mut hashes = Hashes::for_mode(scn.run.mode);
     let n = scn.frames();
-    let mut lost: Option<(u64, dfac_ipc::transport::TransportError)> = None;
+    let mut lost: Option<(u64, dfac_ipc::transport::TransportError, CommandFrame)> = None;
     let mut stopped: Option<anyhow::Error> = None;
-    for i in 0..n {
-        if let Err(e) = dfac_ipc::process::check() {
-            stopped = Some(anyhow::Error::new(e).context(format!("before sensor frame {i}")));
-            break;
-        }
-        let s = match side.receive(&wait, GIVE_UP) {
-            Ok(s) => s,
-            Err(e @ dfac_ipc::transport::TransportError::PeerGone { .. }) => {
-                lost = Some((i, e));
+    let (answered, tasks) = crate::flight::with_dfac(&cfg, |dfac| -> anyhow::Result<_> {
+        for i in 0..n {
+            if let Err(e) = dfac_ipc::process::check() {
+                stopped = Some(anyhow::Error::new(e).context(format!("before sensor frame {i}")));
                 break;
             }
-            Err(e) => {
-                // A blocking wait ended by the termination signal (EINTR): the stop, not a
-                // link failure.
-                let e = match dfac_ipc::process::check() {
-                    Err(stop) => anyhow::Error::new(e).context(stop),
-                    Ok(()) => anyhow::Error::new(e),
-                };
-                stopped = Some(e.context(format!("waiting for sensor frame {i}")));
-                break;
+            let s = match side.receive(&wait, GIVE_UP) {
+                Ok(s) => s,
+                Err(e @ dfac_ipc::transport::TransportError::PeerGone { .. }) => {
+                    // Safe mode (ITA at its last good thrust, MTAs zero) from this frame.
+                    lost = Some((i, e, dfac.safe(i, i as f64 * dfac_ipc::FRAME_PERIOD_S)));
+                    break;
+                }
+                Err(e) => {
+                    // A blocking wait ended by the termination signal (EINTR): the stop, not
+                    // a link failure.
+                    let e = match dfac_ipc::process::check() {
+                        Err(stop) => anyhow::Error::new(e).context(stop),
+                        Ok(()) => anyhow::Error::new(e),
+                    };
+                    stopped = Some(e.context(format!("waiting for sensor frame {i}")));
+                    break;
+                }
+            };
+            anyhow::ensure!(
+                s.frame == i,
+                "sensor frame {} received where {i} was due (gap or repeat)",
+                s.frame
+            );
+            let c = dfac.step(&s);
+            hashes.command(&c);
+            side.send(&c)
+                .with_context(|| format!("sending command frame {i}"))?;
+            if let Some(r) = recorder.as_mut() {
+                r.record(&s, &c)
+                    .with_context(|| format!("recording frame {i} in the log"))?;
             }
-        };
-        anyhow::ensure!(
-            s.frame == i,
-            "sensor frame {} received where {i} was due (gap or repeat)",
-            s.frame
-        );
-        let c = crate::flight::step(&mut exec, &mut bus, &s);
-        hashes.command(&c);
-        side.send(&c)
-            .with_context(|| format!("sending command frame {i}"))?;
-        if let Some(r) = recorder.as_mut() {
-            r.record(&s, &c)
-                .with_context(|| format!("recording frame {i} in the log"))?;
         }
-    }
-    let timing = exec.report();
-    drop(exec);
-    drop(wired);
-    if let Some((i, e)) = lost {
-        // The plant is gone: safe mode (ITA at its last good thrust, MTAs zero), sent in case
-        // anything still listens, recorded, and the run ends with the reason.
-        let safe =
-            dfac_tasks::dfac::safe_command(&bus.command, i, i as f64 * dfac_ipc::FRAME_PERIOD_S);
+        Ok(dfac.report())
+    })?;
+    let timing = answered?;
+    if let Some((i, e, safe)) = lost {
+        // The plant is gone: safe mode, sent in case anything still listens, recorded, and
+        // the run ends with the reason.
         let _ = side.send(&safe);
         if let Some(mut r) = recorder {
             r.write(&crate::replay::Record {
@@ -223,14 +216,6 @@ pub fn controller(
         None => None,
     };
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut tasks = DfacTasks::new(&cfg).context("building the DFAC")?;
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = crate::flight::wire(&mut tasks);
-    // The DFAC's task set is stepped once per frame number inside the link release (a late
-    // release catches up with predicted steps), so it runs on an executive released by those
-    // steps, cyclic: its LET correction runs inline after the 10 Hz chain.
-    let mut dfac = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
-    let mut dbus = dfac_tasks::Bus::default();
     let side = ControllerSide::controller(run_id, Link::WallClock)
         .context("opening the controller's iceoryx2 services")?;
     side.connect(GIVE_UP)
@@ -253,140 +238,141 @@ pub fn controller(
     let mut sensors = SensorPolicy::default();
     let mut stu_unit = 0u32;
     let mut error: Option<anyhow::Error> = None;
-
-    for o in &wc.overrun {
-        dfac.inject(&o.task, Duration::from_secs_f64(o.ms * 1e-3), o.frame)
-            .map_err(|e| anyhow::anyhow!("--overrun {}: {e}", o.task))?;
-    }
-    // The LET correction on its own thread one priority below this one (the link release
-    // and the 10 Hz chain), so an overrunning correction is preempted by the next release.
-    let preemption = Preemption {
-        dispatcher_priority: wc.rt.fifo_priority,
-        cpu: wc.rt.cpu,
-    };
-    let (body, let_rt) = dfac.run_preemptive(
-        preemption,
-        |dfac| -> anyhow::Result<(TimingReport, Vec<(u64, u64)>)> {
-            let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
-                if error.is_some() || k >= n {
-                    return;
-                }
-                if let Err(e) = dfac_ipc::process::check() {
-                    *error = Some(anyhow::Error::new(e).context(format!("release {k}")));
-                    return;
-                }
-                let d = match side.drain() {
-                    Ok(d) => d,
-                    Err(e) => {
-                        *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
+    // The DFAC's task set is stepped once per frame number inside the link release (a late
+    // release catches up with predicted steps), so it runs on a lockstep executive released by
+    // those steps, with the run's period (its chain deadline is the run's): its LET
+    // correction on a thread of its own, preempted by the next link release.
+    let (r, tasks) = crate::flight::with_dfac_at(&cfg, wc.period(), |dfac| -> anyhow::Result<_> {
+        for o in &wc.overrun {
+            dfac.inject(o)?;
+        }
+        // The LET correction on its own thread one priority below this one (the link release
+        // and the 10 Hz chain), so an overrunning correction is preempted by the next release.
+        let preemption = Preemption {
+            dispatcher_priority: wc.rt.fifo_priority,
+            cpu: wc.rt.cpu,
+        };
+        let (body, let_rt) = dfac.run_preemptive(
+            preemption,
+            |dfac| -> anyhow::Result<(TimingReport, Vec<(u64, u64)>)> {
+                let mut task = |k: u64, error: &mut Option<anyhow::Error>| {
+                    if error.is_some() || k >= n {
                         return;
                     }
-                };
-                let peer = watch.state();
-                let peer_lost = !matches!(peer, PeerState::Alive | PeerState::Unknown);
-                let Some(plan) = sensors.plan(k, &d, peer_lost, &mut link.sensors) else {
-                    return; // frame k was answered at an earlier, late-running release
-                };
-                if plan.state == SensorState::Fresh {
-                    if let Some(r) = plan.frame(k) {
-                        age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
+                    if let Err(e) = dfac_ipc::process::check() {
+                        *error = Some(anyhow::Error::new(e).context(format!("release {k}")));
+                        return;
                     }
-                }
-                link.safe_from_frame = sensors.safe_from();
-                let (first, target) = (plan.first, plan.target);
-                let empty = |frame: u64, stu_unit: u32| SensorFrame {
-                    frame,
-                    time: frame as f64 * FRAME_PERIOD_S,
-                    stu_unit,
-                    ..SensorFrame::default()
-                };
-                let mut push = |kind: Kind, s: SensorFrame, c: CommandFrame| {
-                    if let Some(r) = recorder.as_mut() {
-                        r.push(Record {
-                            kind,
-                            sensors: s,
-                            command: c,
-                        });
-                    }
-                };
-                let (command, origin) = if plan.safe {
-                    let c = dfac_tasks::dfac::safe_command(
-                        &dbus.command,
-                        target,
-                        target as f64 * FRAME_PERIOD_S,
-                    );
-                    link.safe += 1;
-                    push(Kind::Safe, empty(target, stu_unit), c);
-                    (c, 0)
-                } else {
-                    // Every frame number from the last answered to the target, so the DFAC's time
-                    // base never slips: on the frame received, or predicted on an empty one. Only
-                    // the target's command is sent (the others' instants have passed).
-                    let mut last = (CommandFrame::default(), 0);
-                    for j in first..=target {
-                        let (s, kind, origin) = match plan.frame(j) {
-                            Some(r) => {
-                                stu_unit = r.frame.stu_unit;
-                                (r.frame, Kind::Measured, r.stamp.origin_ns)
-                            }
-                            None => (empty(j, stu_unit), Kind::Predicted, 0),
-                        };
-                        let c = crate::flight::step(&mut *dfac, &mut dbus, &s);
-                        match kind {
-                            Kind::Measured => link.measured += 1,
-                            _ => link.predicted += 1,
+                    let d = match side.drain() {
+                        Ok(d) => d,
+                        Err(e) => {
+                            *error = Some(anyhow::Error::new(e).context(format!("frame {k}")));
+                            return;
                         }
-                        push(kind, s, c);
-                        last = (c, origin);
+                    };
+                    let peer = watch.state();
+                    let peer_lost = !matches!(peer, PeerState::Alive | PeerState::Unknown);
+                    let Some(plan) = sensors.plan(k, &d, peer_lost, &mut link.sensors) else {
+                        return; // frame k was answered at an earlier, late-running release
+                    };
+                    if plan.state == SensorState::Fresh {
+                        if let Some(r) = plan.frame(k) {
+                            age.record(r.taken_ns.saturating_sub(r.stamp.origin_ns));
+                        }
                     }
-                    last
+                    link.safe_from_frame = sensors.safe_from();
+                    let (first, target) = (plan.first, plan.target);
+                    let empty = |frame: u64, stu_unit: u32| SensorFrame {
+                        frame,
+                        time: frame as f64 * FRAME_PERIOD_S,
+                        stu_unit,
+                        ..SensorFrame::default()
+                    };
+                    let mut push = |kind: Kind, s: SensorFrame, c: CommandFrame| {
+                        if let Some(r) = recorder.as_mut() {
+                            r.push(Record {
+                                kind,
+                                sensors: s,
+                                command: c,
+                            });
+                        }
+                    };
+                    let (command, origin) = if plan.safe {
+                        let c = dfac.safe(target, target as f64 * FRAME_PERIOD_S);
+                        link.safe += 1;
+                        push(Kind::Safe, empty(target, stu_unit), c);
+                        (c, 0)
+                    } else {
+                        // Every frame number from the last answered to the target, so the DFAC's time
+                        // base never slips: on the frame received, or predicted on an empty one. Only
+                        // the target's command is sent (the others' instants have passed).
+                        let mut last = (CommandFrame::default(), 0);
+                        for j in first..=target {
+                            let (s, kind, origin) = match plan.frame(j) {
+                                Some(r) => {
+                                    stu_unit = r.frame.stu_unit;
+                                    (r.frame, Kind::Measured, r.stamp.origin_ns)
+                                }
+                                None => (empty(j, stu_unit), Kind::Predicted, 0),
+                            };
+                            let c = dfac.step(&s);
+                            match kind {
+                                Kind::Measured => link.measured += 1,
+                                _ => link.predicted += 1,
+                            }
+                            push(kind, s, c);
+                            last = (c, origin);
+                        }
+                        last
+                    };
+                    commands.push(command);
+                    let sent = side.send_from(&command, origin);
+                    if peer_lost {
+                        *error = Some(anyhow::Error::new(side.gone(peer)).context(format!(
+                            "safe mode from frame {} (ITA held at {:.3} mN, MTAs zero)",
+                            link.safe_from_frame.unwrap_or(target),
+                            command.ita_thrust * 1e3
+                        )));
+                    } else if let Err(e) = sent {
+                        *error =
+                            Some(anyhow::Error::new(e).context(format!("command frame {target}")));
+                    }
                 };
-                commands.push(command);
-                let sent = side.send_from(&command, origin);
-                if peer_lost {
-                    *error = Some(anyhow::Error::new(side.gone(peer)).context(format!(
-                        "safe mode from frame {} (ITA held at {:.3} mN, MTAs zero)",
-                        link.safe_from_frame.unwrap_or(target),
-                        command.ita_thrust * 1e3
-                    )));
-                } else if let Err(e) = sent {
-                    *error = Some(anyhow::Error::new(e).context(format!("command frame {target}")));
+                let table = TaskTable::<Option<anyhow::Error>, 1>::builder()
+                    .task(TaskSpec::new("dfac", 1), &mut task)
+                    .build()
+                    .context("building the task table")?;
+                // A frame that overruns drops the passed releases; the next release catches the DFAC's
+                // time base up with predicted steps (counted as gap frames).
+                let config = wc.config(OverrunPolicy::Skip, None)?;
+                let rt_report = rt::apply(&wc.rt);
+                let first = wc.epoch_ns + wc.offset_ns;
+                let mut exec = Executive::new(table, Monotonic::at_epoch(first), config);
+                wc.ready_before(first, "controller")?;
+                let mut release_latency: Vec<(u64, u64)> = Vec::with_capacity(n as usize);
+                while exec.next_frame() < n {
+                    let o = exec.run_frame(&mut error);
+                    release_latency.push((o.frame, o.latency_ns()));
+                    if error.is_some() {
+                        break;
+                    }
                 }
-            };
-            let table = TaskTable::<Option<anyhow::Error>, 1>::builder()
-                .task(TaskSpec::new("dfac", 1), &mut task)
-                .build()
-                .context("building the task table")?;
-            // A frame that overruns drops the passed releases; the next release catches the DFAC's
-            // time base up with predicted steps (counted as gap frames).
-            let config = wc.config(OverrunPolicy::Skip)?;
-            let rt_report = rt::apply(&wc.rt);
-            let first = wc.epoch_ns + wc.offset_ns;
-            let mut exec = Executive::new(table, Monotonic::at_epoch(first), config);
-            wc.ready_before(first, "controller")?;
-            let mut release_latency: Vec<(u64, u64)> = Vec::with_capacity(n as usize);
-            while exec.next_frame() < n {
-                let o = exec.run_frame(&mut error);
-                release_latency.push((o.frame, o.latency_ns()));
-                if error.is_some() {
-                    break;
-                }
+                let mut timing = exec.report();
+                timing.rt = Some(rt_report);
+                drop(exec);
+                Ok((timing, release_latency))
+            },
+        );
+        for r in &let_rt {
+            for line in r.refusals() {
+                eprintln!("controller (LET thread): {line}");
             }
-            let mut timing = exec.report();
-            timing.rt = Some(rt_report);
-            drop(exec);
-            Ok((timing, release_latency))
-        },
-    );
-    for r in &let_rt {
-        for line in r.refusals() {
-            eprintln!("controller (LET thread): {line}");
         }
-    }
-    let (timing, release_latency) = body?;
-    let dfac_timing = dfac.report();
-    drop(dfac);
-    drop(wired);
+        let (timing, release_latency) = body?;
+        let dfac_timing = dfac.report();
+        Ok((timing, release_latency, dfac_timing))
+    })?;
+    let (timing, release_latency, dfac_timing) = r?;
     rt::reset_policy();
     drop(watch);
     if let Some(r) = recorder {

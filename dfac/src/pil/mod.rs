@@ -54,6 +54,7 @@
 
 use std::time::Duration;
 
+use anyhow::Context;
 use dfac_executive::{Config, CpuTime, OverrunPolicy};
 use dfac_ipc::transport::mono_ns;
 
@@ -87,14 +88,26 @@ impl WallClock {
         Ok(())
     }
 
-    pub(crate) fn config(&self, overrun: OverrunPolicy) -> anyhow::Result<Config> {
-        let period = dfac_executive::FramePeriod::new(Duration::from_nanos(self.period_ns))
-            .map_err(|e| anyhow::anyhow!("wall-clock period: {e:?}"))?;
+    /// The frame period on the wall.
+    pub fn period(&self) -> Duration {
+        Duration::from_nanos(self.period_ns)
+    }
+
+    /// The configuration of this side's wall-clock executive ([`crate::flight::config`]: the
+    /// run's period and the chain deadline at [`crate::flight::CHAIN_DEADLINE_FRACTION`] of
+    /// it). The plant's frame has a deadline of its own: its sensor frame must be out before
+    /// the controller's release takes it, `deadline` = the controller's offset.
+    pub(crate) fn config(
+        &self,
+        overrun: OverrunPolicy,
+        deadline: Option<Duration>,
+    ) -> anyhow::Result<Config> {
+        let base = crate::flight::config(self.period()).context("wall-clock period")?;
         Ok(Config {
-            period,
             overrun,
             cpu_time: CpuTime::PerTask,
-            ..Config::default()
+            chain_deadline: deadline.or(base.chain_deadline),
+            ..base
         })
     }
 

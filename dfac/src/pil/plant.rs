@@ -16,9 +16,10 @@ use dfac_sim::Plant;
 
 use super::policy::{CommandPolicy, CommandState};
 use super::{LinkCounters, PlantLink, WallClock, HIST_MAX_NS, WATCH_EVERY};
+use crate::driver::PlantFrames;
 use crate::runner::{RunOptions, RunOutcome, GIVE_UP};
 use crate::scenario::Scenario;
-use crate::telemetry::{Columns, Hashes, TelemetryWriter};
+use crate::telemetry::TelemetryWriter;
 
 /// Per-frame stamps of the plant, written to `link.csv` after the run.
 #[derive(Clone, Copy, Debug, Default)]
@@ -50,6 +51,8 @@ pub fn plant(
         .context("starting the liveness watch")?;
     let n = scn.frames();
     let (s0, t0) = plant.initial();
+    // The run's hashes and columns, accumulated in the release (sized now: no allocation).
+    let mut out = PlantFrames::new(scn, n, &s0, &t0);
     // Everything the loop writes, allocated now.
     let mut frames: Vec<(SensorFrame, CommandFrame, TruthFrame)> = Vec::with_capacity(n as usize);
     let mut stamps: Vec<FrameStamps> = Vec::with_capacity(n as usize);
@@ -106,11 +109,13 @@ pub fn plant(
                 return;
             }
             st.applied = held.frame;
-            let (s, t) = plant.step(&held);
-            if let Err(e) = plant.check_state() {
-                *error = Some(anyhow::Error::new(e).context("the fine model"));
-                return;
-            }
+            let (s, t) = match out.step(&mut plant, &held) {
+                Ok(st) => st,
+                Err(e) => {
+                    *error = Some(anyhow::Error::new(e).context("the fine model"));
+                    return;
+                }
+            };
             frames.push((s, held, t));
             stamps.push(st);
         }
@@ -140,7 +145,10 @@ pub fn plant(
         .build()
         .context("building the task table")?;
     // Every frame of simulated time must be computed: a late frame runs late, never skipped.
-    let config = wc.config(OverrunPolicy::CatchUp { max: u32::MAX })?;
+    let config = wc.config(
+        OverrunPolicy::CatchUp { max: u32::MAX },
+        Some(Duration::from_nanos(wc.offset_ns.max(1))),
+    )?;
     let rt_report = rt::apply(&wc.rt);
     let mut exec = Executive::new(table, Monotonic::at_epoch(wc.epoch_ns), config);
     wc.ready_before(wc.epoch_ns, "plant")?;
@@ -169,15 +177,7 @@ pub fn plant(
         });
     }
     files?;
-    let mut hashes = Hashes::for_mode(scn.run.mode);
-    let mut columns = Columns::with_capacity(frames.len());
-    hashes.telemetry(&s0, &t0);
-    for (s, c, t) in &frames {
-        hashes.command(c);
-        hashes.telemetry(s, t);
-        columns.push(s, t);
-    }
-    let (command_hash, telemetry_hash) = hashes.finish();
+    let (command_hash, telemetry_hash, columns) = out.finish();
     Ok(RunOutcome {
         frames: n,
         sim_time_s: n as f64 * FRAME_PERIOD_S,

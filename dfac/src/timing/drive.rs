@@ -13,8 +13,7 @@ use anyhow::{anyhow, Context};
 use dfac_executive::rt::{self, RtConfig, RtOutcome, RtReport};
 use dfac_executive::telemetry::{self, TelemetryRx};
 use dfac_executive::{
-    Config, CpuTime, Executive, FramePeriod, Monotonic, OverrunPolicy, Preemption, TaskTable,
-    TimingReport,
+    Config, CpuTime, Executive, Monotonic, OverrunPolicy, Preemption, TaskTable, TimingReport,
 };
 
 use super::dfac_set::TmRecord;
@@ -85,13 +84,11 @@ pub(super) fn drive<B: Send>(
         .unwrap_or(usize::MAX)
         .clamp(1024, 1 << 20);
     let config = Config {
-        period: FramePeriod::new(period).map_err(|e| anyhow!("{e}"))?,
         overrun: OverrunPolicy::Skip,
         cpu_time: CpuTime::PerTask,
         samples_per_task: samples,
         trace_frames: TRACE_FRAMES,
-        chain_deadline: Some(period.mul_f64(crate::flight::CHAIN_DEADLINE_FRACTION)),
-        ..Config::default()
+        ..crate::flight::config(period)?
     };
     // The logger thread is started before the real-time set-up so that it keeps the default
     // policy and affinity (threads inherit both from their creator).

@@ -237,23 +237,19 @@ pub fn record(n: usize) -> anyhow::Result<(Vec<SensorFrame>, Vec<dfac_ipc::Comma
     let mut plant =
         dfac_sim::Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
     let cfg = scn.dfac_config().context("configuring the DFAC")?;
-    let mut tasks =
-        dfac_tasks::DfacTasks::new(&cfg).map_err(|e| anyhow!("building the DFAC: {e}"))?;
-    let mut view = dfac_tasks::Bus::default();
-    let mut wired = crate::flight::wire(&mut tasks);
-    let mut exec = crate::flight::lockstep(crate::flight::table(&mut wired, &mut view)?);
-    let mut bus = dfac_tasks::Bus::default();
     let mut sensors = Vec::with_capacity(n);
     let mut commands = Vec::with_capacity(n);
-    let (mut s, _) = plant.initial();
-    for i in 0..n {
-        sensors.push(s);
-        let cmd = crate::flight::step(&mut exec, &mut bus, &s);
-        commands.push(cmd);
-        if i + 1 < n {
-            s = plant.step(&cmd).0;
+    crate::flight::with_dfac(&cfg, |dfac| {
+        let (mut s, _) = plant.initial();
+        for i in 0..n {
+            sensors.push(s);
+            let cmd = dfac.step(&s);
+            commands.push(cmd);
+            if i + 1 < n {
+                s = plant.step(&cmd).0;
+            }
         }
-    }
+    })?;
     Ok((sensors, commands))
 }
 
