@@ -61,15 +61,18 @@ def cycle(nodes, edges):
 def mermaid(title, nodes, edges):
     print(f"{title}\n\n```mermaid\ngraph TD")
     for n in sorted(nodes):
-        if not edges.get(n):
-            print(f"    {ident(n)}[{n}]")
-        for m in sorted(edges.get(n, ())):
-            print(f"    {ident(n)}[{n}] --> {ident(m)}[{m}]")
+        deps = " & ".join(node(m) for m in sorted(edges.get(n, ())))
+        print(f"    {node(n)}" + (f" --> {deps}" if deps else ""))
     print("```\n")
 
 
 def ident(n):
     return re.sub(r"[^A-Za-z0-9_]", "_", n)
+
+
+def node(n):
+    """A Mermaid node: its id, with the name as label when the name is not a valid id."""
+    return n if ident(n) == n else f"{ident(n)}[{n}]"
 
 
 # --- crates -------------------------------------------------------------------------------
