@@ -1,4 +1,4 @@
-//! A second local user against PIL runs (README, "Trust model"): it can neither reach a run's
+//! A second local user against PIL runs (docs/trust-model.md): it can neither reach a run's
 //! iceoryx2 resources nor make a run fail, however it squats the names it sees.
 //!
 //! Needs root (CI runs as root): it creates the system user `dfac-other` if absent and runs

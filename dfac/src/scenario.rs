@@ -404,7 +404,7 @@ impl Scenario {
     /// inertia of `[plant]` more than [`MAX_KNOWLEDGE_RATIO`] times off its nominal value
     /// puts the closed loop outside its design (a truth inertia of 0.001 kg m^2 against the
     /// nominal 2800 spun the attitude up to NaN in 59 s). The factor was flown at both ends
-    /// for a day in both modes (README, "Command line").
+    /// for a day in both modes (docs/scenarios.md).
     fn knowledge(&self) -> Result<(), ScenarioError> {
         let (p, n) = (&self.plant.spacecraft, &self.dfac.nominal);
         let mut pairs = vec![(

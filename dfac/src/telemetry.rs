@@ -1,4 +1,4 @@
-//! Telemetry of a run: a CSV file for people and tools, the columns the report needs kept in
+//! Telemetry of a run: a CSV or Parquet file for people and tools, the columns the report needs kept in
 //! memory ([`dfac_report::Columns`]), and SHA-256 hashes of the frame streams for regression
 //! (determinism).
 

@@ -30,7 +30,7 @@
 //! iceoryx2 ports are not `Send`: a [`Side`] lives on the thread that created it.
 //!
 //! Each run has one private folder for all its iceoryx2 resources, shared memory included
-//! ([`Service`], see `root.rs` and README "Trust model"): other local users can neither reach
+//! ([`Service`], see `root.rs` and docs/trust-model.md): other local users can neither reach
 //! nor disturb a run, and nothing is shared with iceoryx2's default locations. Every iceoryx2
 //! call that can wait is bounded ([`TransportError::Stalled`]), and the last process of a run
 //! to drop its side removes the run's folder.
@@ -159,7 +159,7 @@ pub enum TransportError {
     },
     /// A file or folder given as the run's iceoryx2 root is not what this user made (wrong
     /// owner or mode, a symlink, another run's): the run refuses to use it.
-    #[error("refusing {path:?}: it {problem} (see README, Trust model)")]
+    #[error("refusing {path:?}: it {problem} (see docs/trust-model.md)")]
     Untrusted {
         /// The file or folder.
         path: PathBuf,

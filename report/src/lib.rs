@@ -9,7 +9,7 @@
 //! files are created ([`WriteFile`]) and appends the link and timing sections.
 //!
 //! Spectra are of truth signals from the plant, per axis, after `report.transient_s`
-//! (PARAMETERS.md: verification is on truth, after the initial transient). Two Welch estimates:
+//! (verification is on truth, after the initial transient). Two Welch estimates:
 //! `report.welch_nperseg` samples per segment for the figures and the F1, F2 cells, and
 //! `report.f0_welch_nperseg` (segments of at least two orbits) for the F0 PSD cells; each is
 //! the largest power of two that fits a shorter run. The F0 RMS is not from Welch bins: it is a

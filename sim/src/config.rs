@@ -1,8 +1,8 @@
 //! Plant parameters as they appear in the scenario file (section `[plant]`).
 //!
 //! Field names carry their unit. There are no defaults in code: the values, and where each one
-//! comes from, live in the scenario file (`scenarios/default.toml`), per PARAMETERS.md. The root
-//! package merges a user's file over that default, so a user states only what differs.
+//! comes from, live in the scenario file (`scenarios/default.toml`). The command line
+//! merges a user's file over that default, so a user states only what differs.
 //! [`PlantConfig::validate`] checks every range and names the key in its error.
 
 use serde::{Deserialize, Serialize};
@@ -109,7 +109,7 @@ pub enum GravityModelName {
     EGM96,
 }
 
-/// Solar and geomagnetic activity presets (PARAMETERS.md). `worst`, the name of `extreme`
+/// Solar and geomagnetic activity presets (values and sources: `scenarios/default.toml`). `worst`, the name of `extreme`
 /// before the presets were widened, is refused with a message naming `extreme`: it meant a
 /// stress case, and a silent alias would hide that the default moved to `high`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

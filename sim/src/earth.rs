@@ -2,7 +2,7 @@
 //! a low-precision mean Sun (for the local time of the ascending node).
 //!
 //! Earth rotation is uniform about J2000 z from the GMST at epoch, without precession or
-//! nutation (PARAMETERS.md): adequate inside the control band, where a few arc-seconds of
+//! nutation: adequate inside the control band, where a few arc-seconds of
 //! frame error are invisible, and free of the EOP files a full GCRF-ITRF transform needs.
 //! UTC is used as UT1 and TT (sub-minute differences move the field and density by a
 //! negligible amount over 6 h).

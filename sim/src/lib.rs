@@ -36,7 +36,7 @@ pub use config::PlantConfig;
 pub use error::{DataFileProblem, SimError};
 pub use plant::{AeroReference, FrameCost, Plant};
 
-/// Earth rotation rate about the J2000 z axis, rad/s (PARAMETERS.md).
+/// Earth rotation rate about the J2000 z axis, rad/s (IERS value).
 pub const EARTH_RATE: f64 = 7.292_115_9e-5;
 
 /// The re-entry floor, km of geodetic altitude: below it a run ends ([`SimError::Reentry`]).

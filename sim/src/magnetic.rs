@@ -1,6 +1,6 @@
 //! Main geomagnetic field: IGRF-14, our own spherical-harmonic evaluator.
 //!
-//! PARAMETERS.md found the IGRF of tobari 0.2.0 wrong, so the field is evaluated here from the
+//! The IGRF of tobari 0.2.0 was found wrong against ppigrf, so the field is evaluated here from the
 //! IGRF-14 coefficient table (public data, `sim/data/igrf14_2000_2015.txt`, taken from the file
 //! ppigrf ships) and validated against ppigrf on stored vectors (`tests/igrf.rs`). Coefficients
 //! are interpolated linearly in elapsed time between the 5-year epochs, as ppigrf does.

@@ -398,7 +398,7 @@ mod drag {
 
     /// (min, max, mean) along-track drag in mN along one revolution of the default orbit,
     /// computed independently with pymsis 0.13.0 (NRL's NRLMSISE-00 Fortran, version=0) for
-    /// A = 1.1 m^2 and Cd 2.3, 2.6, 3.0 (script: tools/refgen/dragcheck.py). PARAMETERS.md's
+    /// A = 1.1 m^2 and Cd 2.3, 2.6, 3.0 (script: tools/refgen/dragcheck.py). The parameter sheet's
     /// "expected" ranges (worst 6.3..12.8 mN, max/min 1.5..1.8) are not reproduced by NRLMSISE-00
     /// for a 250 km mean-altitude orbit: they correspond to a constant ~265-270 km. These
     /// independent figures replace them (see the closing note of the fine-model issue).
@@ -449,7 +449,7 @@ mod drag {
     fn drag_matches_independent_nrlmsise_along_the_orbit() {
         for (solar, [_, cd26, _]) in PYMSIS {
             let (lo, hi, mean) = stats(solar, true);
-            // tobari is within 0.9 % of pymsis (PARAMETERS.md); |v_x/v| < 1 with co-rotation
+            // tobari is within 0.9 % of pymsis; |v_x/v| < 1 with co-rotation
             // trims the frontal projection by < 0.2 %; the reference is rounded to 0.01 mN.
             for (ours, reference) in [(lo, cd26[0]), (hi, cd26[1]), (mean, cd26[2])] {
                 assert!(
@@ -464,7 +464,7 @@ mod drag {
     fn drag_range_per_solar_preset_within_expected() {
         // With the full attitude-dependent area the cross-wind of the co-rotating atmosphere
         // adds lateral area (up to +11 % at the equator); the range must still lie inside the
-        // NRLMSISE-00 span over Cd 2.3..3.0 at A = 1.1 m^2, PARAMETERS.md's own definition.
+        // NRLMSISE-00 span over Cd 2.3..3.0 at A = 1.1 m^2, the parameter sheet's definition.
         for (solar, [cd23, _, cd30]) in PYMSIS {
             let (lo, hi, _) = stats(solar, false);
             assert!(
@@ -566,7 +566,7 @@ mod envelope {
         let e = ita_envelope(&cfg).unwrap();
         let limit = (1.0 - MARGIN) * 20e-3;
         assert!(!e.inside, "{e:?}");
-        // The drag model's peak exceeds the ITA's 20 mN (PARAMETERS.md: 22.3 mN).
+        // The drag model's peak exceeds the ITA's 20 mN (22.3 mN).
         assert!(e.drag_range_n[1] > 20e-3, "{e:?}");
         let h = e.lowest_altitude_km.unwrap();
         // The boundary: inside at h, outside 0.2 km below (the search resolves 0.1 km).

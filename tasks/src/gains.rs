@@ -501,7 +501,7 @@ mod tests {
 
     #[test]
     fn triple_pole_gives_the_closed_form() {
-        // PARAMETERS.md: a triple pole lambda gives 3 lambda, 3 lambda^2, lambda^3 (here l0 is
+        // Coefficient matching: a triple pole lambda gives 3 lambda, 3 lambda^2, lambda^3 (here l0 is
         // offset by the one-sample delay state: 1 + l0 = 3 lambda).
         let g = Ml1Gains::from_eigenvalues(&[0.6; 3]);
         let l = 0.4f64;

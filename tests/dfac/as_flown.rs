@@ -28,7 +28,7 @@ fn as_flown_three_hours_stay_bounded_with_drag_free_along_track() {
         }
     }
     // The attitude stays bounded, where the unstable designs tried first reached 0.2-3 rad in
-    // the same 3 h. Yaw has torque only near the magnetic equator (README, "As flown"), so
+    // the same 3 h. Yaw has torque only near the magnetic equator (docs/as-flown.md), so
     // there it weathervanes into the relative wind: the co-rotating air's cross-track part
     // turns it by up to ~0.06 rad over the equator, HWM93's winds by up to ~0.045 rad more, on
     // top of the magnetic loop's tens of mrad (yaw per latitude bin: BENCHMARKS.md).
