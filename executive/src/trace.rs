@@ -882,23 +882,9 @@ fn fmt_ms(ns: u64) -> String {
     s.to_owned()
 }
 
-/// Escapes text for XML character data and attribute values.
+/// Escapes text for XML character data and attribute values (`&`, `<`, `>`, `"`, `'`).
 fn xml_escape(s: &str) -> Cow<'_, str> {
-    if !s.contains(['&', '<', '>', '"', '\'']) {
-        return Cow::Borrowed(s);
-    }
-    let mut out = String::with_capacity(s.len() + 16);
-    for c in s.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    Cow::Owned(out)
+    quick_xml::escape::escape(s)
 }
 
 #[cfg(test)]

@@ -691,23 +691,18 @@ fn num(v: f64) -> String {
 
 /// Escapes the five XML special characters (for text written into SVG or XML).
 pub fn escape(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    out
+    quick_xml::escape::escape(text).into_owned()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn escape_writes_the_five_entities_the_executive_writes_too() {
+        assert_eq!(escape("plain 1.5 mN"), "plain 1.5 mN");
+        assert_eq!(escape(r#"<a&'b">"#), "&lt;a&amp;&apos;b&quot;&gt;");
+    }
 
     /// Checks that tags nest properly (a crude well-formedness test: no
     /// attribute value in this writer's output contains '<' or '>').
