@@ -326,8 +326,66 @@ pub struct Applied {
     pub kin: [f64; 3],
 }
 
-/// The channels between the DFAC tasks: one field per channel, each written by one task.
-/// The caller writes `sensors` before a frame and reads `command` (or `safe`) after it.
+/// The health words, one per task that raises flags ([`health`]). Each task overwrites its
+/// own word in every release; the output task publishes their OR (with its own mode flags),
+/// so no task reads or clears another's flags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Health {
+    /// Input hygiene: rejected, missing and switched measurements, the GPS timeout.
+    pub hygiene: u32,
+    /// ML3 propagation: the reference is not ready.
+    pub ml3_propagation: u32,
+    /// Drag-free law: ITA range and slew limits.
+    pub drag_free: u32,
+    /// Allocation: MTA force dropped, torque scaled; as flown, torquer saturation and no
+    /// field.
+    pub allocation: u32,
+}
+
+impl Health {
+    /// The OR of every task's word: the frame's flags as the command carries them (before
+    /// the output task's mode flags).
+    #[inline]
+    pub fn merged(&self) -> u32 {
+        let Self {
+            hygiene,
+            ml3_propagation,
+            drag_free,
+            allocation,
+        } = *self;
+        hygiene | ml3_propagation | drag_free | allocation
+    }
+}
+
+/// What the ML3 correction (the LET task) reads: sampled from the bus into its view at its
+/// release, so a fix the hygiene latches later in its period is not seen before the next.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CorrectionInput {
+    /// The latest accepted GPS fix (the hygiene's latch).
+    pub fix: Option<Fix>,
+}
+
+impl CorrectionInput {
+    /// The inputs as they are on `bus` (the live bus at the release, the view in the run).
+    #[inline]
+    pub fn of(bus: &Bus) -> Self {
+        Self { fix: bus.fix }
+    }
+}
+
+/// What the ML3 correction writes: published from its view to the bus at its deadline (its
+/// next release), as one struct, so nothing else of the view ever reaches the bus.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CorrectionOutput {
+    /// The corrected state for a frame (`None`: no correction in that release).
+    pub correction: Option<Correction>,
+}
+
+/// The channels between the DFAC tasks, grouped by the one task that writes them. Each task's
+/// `run` destructures the bus into shared references to what it reads and mutable ones to its
+/// own outputs (the only place it touches the bus), so the borrow checker keeps one writer
+/// per field. The caller writes `sensors` before a frame and reads `command` (or `safe`)
+/// after it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Bus {
     /// External input: this frame's sensor frame.
@@ -336,13 +394,14 @@ pub struct Bus {
     pub measurements: Measurements,
     /// Hygiene: the latest accepted GPS fix (a latch; read by the ML3 correction at release).
     pub fix: Option<Fix>,
-    /// ML3 correction (published at its deadline): the corrected state for a frame.
-    pub correction: Option<Correction>,
+    /// ML3 correction (published at its deadline).
+    pub ml3_correction: CorrectionOutput,
     /// ML3 propagation: the LORF reference (`None` until a first correction).
     pub reference: Option<Reference>,
-    /// ML1: linear disturbance estimates for the coming frame, m/s^2.
+    /// ML1 (one element per axis task): linear disturbance estimates for the coming frame,
+    /// m/s^2.
     pub d_linear: [f64; 3],
-    /// ML1: angular disturbance estimates, rad/s^2.
+    /// ML1 (one element per axis task): angular disturbance estimates, rad/s^2.
     pub d_angular: [f64; 3],
     /// ML2: attitude estimates.
     pub attitude: AttitudeEstimate,
@@ -356,8 +415,8 @@ pub struct Bus {
     pub mtq: [f64; 3],
     /// Allocation: what was applied (`None` before the first frame's allocation).
     pub applied: Option<Applied>,
-    /// Health flags of this frame, each task adding its own ([`health`]).
-    pub health: u32,
+    /// Health flags of this frame, one word per task (each writes only its own).
+    pub health: Health,
     /// Output: this frame's command.
     pub command: CommandFrame,
     /// Output: the safe-mode command for this frame (ITA held at the last good thrust, MTAs
@@ -366,18 +425,19 @@ pub struct Bus {
 }
 
 impl Bus {
-    /// LET input of `task`, copied into its view at its release.
-    pub fn sample(task: &str, view: &mut Bus, published: &Bus) {
-        if task == names::ML3_CORRECTION {
-            view.fix = published.fix;
-        }
+    /// LET input of the DFAC's one LET task, the ML3 correction ([`CorrectionInput`]), copied
+    /// into its view at its release. The executive's task-name argument is not looked at: the
+    /// inputs are the type's, not a name's.
+    pub fn sample(_task: &str, view: &mut Bus, published: &Bus) {
+        // Destructured whole: a field added to the inputs does not compile until placed here.
+        let CorrectionInput { fix } = CorrectionInput::of(published);
+        view.fix = fix;
     }
 
-    /// LET output of `task`, copied from its view at its deadline.
-    pub fn publish(task: &str, published: &mut Bus, view: &Bus) {
-        if task == names::ML3_CORRECTION {
-            published.correction = view.correction;
-        }
+    /// LET output of the ML3 correction ([`CorrectionOutput`]), copied from its view at its
+    /// deadline (the task-name argument is not looked at).
+    pub fn publish(_task: &str, published: &mut Bus, view: &Bus) {
+        published.ml3_correction = view.ml3_correction;
     }
 }
 
@@ -401,9 +461,29 @@ pub struct Hygiene {
 
 impl DfacTask for Hygiene {
     fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            sensors,
+            measurements,
+            fix,
+            health,
+            ..
+        } = bus;
+        self.step(frame, sensors, measurements, fix, &mut health.hygiene);
+        Ok(())
+    }
+}
+
+impl Hygiene {
+    fn step(
+        &mut self,
+        frame: u64,
+        s: &SensorFrame,
+        measurements: &mut Measurements,
+        latch: &mut Option<Fix>,
+        word: &mut u32,
+    ) {
         // The executive's frame is the DFAC's time base: the sensor frame's own number is
         // data (it is echoed in the command), never trusted as a time.
-        let s = &bus.sensors;
         let mut health = 0u32;
         let grad_linear = if s.valid & sensor_valid::GRAD_LINEAR != 0 {
             if finite3(&s.grad_linear, MAX_LINEAR) {
@@ -439,7 +519,7 @@ impl DfacTask for Hygiene {
                 && lag < (crate::ml3::HISTORY as f64 - 0.5)
                 && libm::round(lag) as u64 <= frame;
             if ok {
-                bus.fix = Some(Fix {
+                *latch = Some(Fix {
                     arrived: frame,
                     tag: frame - libm::round(lag) as u64,
                     pv: Pv { r, v },
@@ -496,14 +576,13 @@ impl DfacTask for Hygiene {
         {
             health |= health::GPS_LOST;
         }
-        bus.measurements = Measurements {
+        *measurements = Measurements {
             grad_linear,
             grad_angular,
             stu,
             field,
         };
-        bus.health = health;
-        Ok(())
+        *word = health;
     }
 }
 
@@ -522,7 +601,31 @@ impl Ml3PropagationTask {
 
 impl DfacTask for Ml3PropagationTask {
     fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault> {
-        self.ml3.step(frame, bus.correction);
+        let Bus {
+            ml3_correction,
+            reference,
+            health,
+            ..
+        } = bus;
+        self.step(
+            frame,
+            ml3_correction,
+            reference,
+            &mut health.ml3_propagation,
+        );
+        Ok(())
+    }
+}
+
+impl Ml3PropagationTask {
+    fn step(
+        &mut self,
+        frame: u64,
+        published: &CorrectionOutput,
+        reference: &mut Option<Reference>,
+        word: &mut u32,
+    ) {
+        self.ml3.step(frame, published.correction);
         let (r, v) = self.ml3.state();
         // LORF and its rotation rate about j_O, the turn rate of the velocity direction
         // w_L = (v x a) . j_O / v^2 (on a slightly eccentric orbit this differs from omega_O of
@@ -530,7 +633,7 @@ impl DfacTask for Ml3PropagationTask {
         // (v x a_dot) . j_O / v^2 - 2 w_L (v . a) / v^2 with a_dot = (da/dr) v from a central
         // difference of the on-board gravity along v: the reference generator's known inputs to
         // the attitude chains, smooth (no steps at GPS corrections).
-        bus.reference = self.ml3.ready().then(|| {
+        *reference = self.ml3.ready().then(|| {
             let r_o = lorf(&r, &v);
             let j = r_o.column(1).into_owned();
             let a = crate::ml3::gravity_j2(&r) + self.ml3.gravity_residual();
@@ -543,10 +646,11 @@ impl DfacTask for Ml3PropagationTask {
             let w_l_dot = v.cross(&a_dot).dot(&j) / v2 - 2.0 * w_l * v.dot(&a) / v2;
             Reference { r_o, w_l, w_l_dot }
         });
-        if bus.reference.is_none() {
-            bus.health |= health::REFERENCE_NOT_READY;
-        }
-        Ok(())
+        *word = if reference.is_none() {
+            health::REFERENCE_NOT_READY
+        } else {
+            0
+        };
     }
 }
 
@@ -557,14 +661,28 @@ pub struct Ml3CorrectionTask {
 }
 
 impl DfacTask for Ml3CorrectionTask {
+    /// Runs on the task's LET view: it reads only what [`Bus::sample`] put there and writes
+    /// only what [`Bus::publish`] takes.
     fn run(&mut self, frame: u64, view: &mut Bus) -> Result<(), Fault> {
-        match self.ml3.release(frame, view.fix) {
+        let input = CorrectionInput::of(view);
+        self.release(frame, &input, &mut view.ml3_correction)
+    }
+}
+
+impl Ml3CorrectionTask {
+    fn release(
+        &mut self,
+        frame: u64,
+        input: &CorrectionInput,
+        out: &mut CorrectionOutput,
+    ) -> Result<(), Fault> {
+        match self.ml3.release(frame, input.fix) {
             Ok(c) => {
-                view.correction = c;
+                out.correction = c;
                 Ok(())
             }
             Err(_) => {
-                view.correction = None;
+                out.correction = None;
                 Err(Fault(
                     "GPS fix older than the ML3 correction's ring of states",
                 ))
@@ -584,21 +702,39 @@ pub struct Ml1Task {
 
 impl DfacTask for Ml1Task {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            applied,
+            measurements,
+            d_linear,
+            d_angular,
+            ..
+        } = bus;
+        // Its own axis's element only.
+        let estimate = if self.angular {
+            &mut d_angular[self.c]
+        } else {
+            &mut d_linear[self.c]
+        };
+        self.step(applied, measurements, estimate);
+        Ok(())
+    }
+}
+
+impl Ml1Task {
+    fn step(&mut self, applied: &Option<Applied>, m: &Measurements, estimate: &mut f64) {
         let c = self.c;
-        if let Some(a) = &bus.applied {
+        if let Some(a) = applied {
             self.axis.update(if self.angular {
                 a.angular[c]
             } else {
                 a.linear[c]
             });
         }
-        let m = &bus.measurements;
-        if self.angular {
-            bus.d_angular[c] = self.axis.measure(m.grad_angular.map(|g| g[c]));
+        *estimate = if self.angular {
+            self.axis.measure(m.grad_angular.map(|g| g[c]))
         } else {
-            bus.d_linear[c] = self.axis.measure(m.grad_linear.map(|g| g[c]));
-        }
-        Ok(())
+            self.axis.measure(m.grad_linear.map(|g| g[c]))
+        };
     }
 }
 
@@ -620,8 +756,28 @@ impl Ml2Task {
 
 impl DfacTask for Ml2Task {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            applied,
+            reference,
+            measurements,
+            attitude,
+            ..
+        } = bus;
+        self.step(applied, reference, measurements, attitude);
+        Ok(())
+    }
+}
+
+impl Ml2Task {
+    fn step(
+        &mut self,
+        applied: &Option<Applied>,
+        reference: &Option<Reference>,
+        measurements: &Measurements,
+        attitude: &mut AttitudeEstimate,
+    ) {
         // Embedded-model update with what the previous frame applied, and its known inputs.
-        if let (Some(ml2), Some(a)) = (self.ml2.as_mut(), &bus.applied) {
+        if let (Some(ml2), Some(a)) = (self.ml2.as_mut(), applied) {
             for (c, axis) in ml2.iter_mut().enumerate() {
                 axis.update(a.attitude[c], a.kin[c]);
             }
@@ -630,8 +786,8 @@ impl DfacTask for Ml2Task {
             }
         }
         let mut est = AttitudeEstimate::default();
-        if let Some(rf) = bus.reference {
-            let y_q = bus.measurements.stu.map(|q| {
+        if let Some(rf) = *reference {
+            let y_q = measurements.stu.map(|q| {
                 let m: Matrix3<f64> = rf.r_o.transpose() * q.to_rotation_matrix().into_inner();
                 euler_zyx(&m)
             });
@@ -674,8 +830,7 @@ impl DfacTask for Ml2Task {
         est.acquiring = phase.is_some_and(|p| p != Phase::Fine);
         est.shadow = phase == Some(Phase::Shadow);
         est.fine = !est.acquiring;
-        bus.attitude = est;
-        Ok(())
+        *attitude = est;
     }
 }
 
@@ -688,9 +843,16 @@ pub struct AttitudeLawTask {
 
 impl DfacTask for AttitudeLawTask {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
-        let e = &bus.attitude;
+        let Bus { attitude, c_q, .. } = bus;
+        self.step(attitude, c_q);
+        Ok(())
+    }
+}
+
+impl AttitudeLawTask {
+    fn step(&self, e: &AttitudeEstimate, c_q: &mut [f64; 3]) {
         let k = if e.fine { self.fine } else { self.acquisition };
-        bus.c_q = if e.active {
+        *c_q = if e.active {
             // eq. 26 with the drift state of d_q (its white part w0 carries the raw
             // star-tracker noise, which would reach the MBW through C_q), and the known
             // inputs cancelled like the estimated disturbance.
@@ -698,7 +860,6 @@ impl DfacTask for AttitudeLawTask {
         } else {
             [0.0; 3]
         };
-        Ok(())
     }
 }
 
@@ -738,22 +899,35 @@ impl DragFreeTask {
 
 impl DfacTask for DragFreeTask {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            d_linear,
+            ita,
+            health,
+            ..
+        } = bus;
+        self.step(d_linear, ita, &mut health.drag_free);
+        Ok(())
+    }
+}
+
+impl DragFreeTask {
+    fn step(&mut self, d_linear: &[f64; 3], ita: &mut ItaCommand, word: &mut u32) {
         let n = self.nominal;
-        let demand_t = -bus.d_linear[0] * n.mass / n.b_ita[0];
+        let demand_t = -d_linear[0] * n.mass / n.b_ita[0];
         let (u_t, saturated, slewed) = self.ita_command(demand_t);
+        *word = 0;
         if saturated {
-            bus.health |= health::ITA_SATURATED;
+            *word |= health::ITA_SATURATED;
             self.counters.ita_saturated += 1;
             if demand_t > n.ita_range[1] {
                 self.counters.ita_above_range += 1;
             }
         }
         if slewed {
-            bus.health |= health::ITA_SLEW_LIMITED;
+            *word |= health::ITA_SLEW_LIMITED;
             self.counters.ita_slew_limited += 1;
         }
-        bus.ita = ItaCommand { thrust: u_t };
-        Ok(())
+        *ita = ItaCommand { thrust: u_t };
     }
 }
 
@@ -768,6 +942,24 @@ pub struct AllocationTask {
     field: Option<([f64; 3], u32)>,
 }
 
+/// What the allocation reads.
+struct AllocationIn<'a> {
+    d_linear: &'a [f64; 3],
+    d_angular: &'a [f64; 3],
+    c_q: &'a [f64; 3],
+    ita: &'a ItaCommand,
+    attitude: &'a AttitudeEstimate,
+    measurements: &'a Measurements,
+}
+
+/// What the allocation writes.
+struct AllocationOut<'a> {
+    mta: &'a mut [f64; N_MTA],
+    mtq: &'a mut [f64; 3],
+    applied: &'a mut Option<Applied>,
+    health: &'a mut u32,
+}
+
 impl AllocationTask {
     /// As flown: the attitude law's demand (eq. 26, on ML2's estimates) fitted in the plane
     /// normal to the measured field, closest in angular acceleration
@@ -778,56 +970,55 @@ impl AllocationTask {
     /// weathercock torque of the aft centre of pressure is part of the plant the loop rides on,
     /// not an input it cancels at 10 Hz; along the field, where no dipole acts, it is what holds
     /// the attitude.
-    fn magnetic(&mut self, lim: TorquerLimits, bus: &mut Bus) {
+    fn magnetic(&mut self, lim: TorquerLimits, i: &AllocationIn<'_>, o: AllocationOut<'_>) {
         let n = self.nominal;
         let b_t = n.b_ita;
-        let (c_q, u_t) = (bus.c_q, bus.ita.thrust);
+        let (c_q, u_t) = (*i.c_q, i.ita.thrust);
         // The attitude law's demand, limited per axis: an error the field lets no dipole correct
         // at this instant would otherwise grow a demand that the fit spreads over the other
         // axes (along J B).
         let cmax = lim.max_accel;
         let tau =
             core::array::from_fn(|c| c_q[c].clamp(-cmax, cmax) * n.inertia[c] - b_t[3 + c] * u_t);
-        self.field = match (bus.measurements.field, self.field) {
+        self.field = match (i.measurements.field, self.field) {
             (Some(b), _) => Some((b, 0)),
             (None, Some((b, age))) if age < FIELD_HOLD_FRAMES => Some((b, age + 1)),
             _ => None,
         };
+        *o.health = 0;
         let cmd = match self.field {
             Some((b, _)) => crate::magnetic::command(&tau, &n.inertia, &b, &lim),
             None => {
-                bus.health |= health::MTQ_NO_FIELD;
+                *o.health |= health::MTQ_NO_FIELD;
                 self.counters.mtq_no_field += 1;
                 crate::magnetic::MagneticCommand::default()
             }
         };
         if cmd.scale < 1.0 {
-            bus.health |= health::MTQ_SATURATED;
+            *o.health |= health::MTQ_SATURATED;
             self.counters.mtq_saturated += 1;
         }
         let linear = core::array::from_fn(|c| b_t[c] * u_t / n.mass);
         let angular: [f64; 3] =
             core::array::from_fn(|c| (cmd.torque[c] + b_t[3 + c] * u_t) / n.inertia[c]);
-        bus.applied = Some(Applied {
+        *o.applied = Some(Applied {
             linear,
             angular,
             attitude: angular,
-            kin: bus.attitude.kin,
+            kin: i.attitude.kin,
         });
-        bus.mta = [0.0; N_MTA];
-        bus.mtq = cmd.dipole;
+        *o.mta = [0.0; N_MTA];
+        *o.mtq = cmd.dipole;
     }
-}
 
-impl DfacTask for AllocationTask {
-    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+    fn step(&mut self, i: &AllocationIn<'_>, o: AllocationOut<'_>) {
         if let Some(lim) = self.nominal.torquers {
-            self.magnetic(lim, bus);
-            return Ok(());
+            self.magnetic(lim, i, o);
+            return;
         }
         let n = self.nominal;
         let b_t = n.b_ita;
-        let (d_lin, d_ang, c_q, u_t) = (bus.d_linear, bus.d_angular, bus.c_q, bus.ita.thrust);
+        let (d_lin, d_ang, c_q, u_t) = (*i.d_linear, *i.d_angular, *i.c_q, i.ita.thrust);
         // Forces and torques with the nominal mass and inertia; the MTAs take the rest, less
         // the ITA's known coupling -B_t,yz u_t, -B_ta u_t.
         let demand = Demand::new(
@@ -838,12 +1029,13 @@ impl DfacTask for AllocationTask {
             (c_q[2] - d_ang[2]) * n.inertia[2] - b_t[5] * u_t,
         );
         let a: Allocation = self.alloc.allocate(&demand);
+        *o.health = 0;
         if a.force_scale < 1.0 {
-            bus.health |= health::MTA_FORCE_DROPPED;
+            *o.health |= health::MTA_FORCE_DROPPED;
             self.counters.mta_force_dropped += 1;
         }
         if a.torque_scale < 1.0 {
-            bus.health |= health::MTA_TORQUE_SCALED;
+            *o.health |= health::MTA_TORQUE_SCALED;
             self.counters.mta_torque_scaled += 1;
         }
         let u_m = SMatrix::<f64, N_MTA, 1>::from_column_slice(&a.thrust);
@@ -861,32 +1053,81 @@ impl DfacTask for AllocationTask {
         // The attitude chain is driven by the commanded attitude acceleration actually
         // delivered (what drag-free cancels, d_ang, is not attitude acceleration), plus the
         // known inputs ML2 used.
-        bus.applied = Some(Applied {
+        *o.applied = Some(Applied {
             linear,
             angular,
             attitude: core::array::from_fn(|c| angular[c] + d_ang[c]),
-            kin: bus.attitude.kin,
+            kin: i.attitude.kin,
         });
-        bus.mta = a.thrust;
+        *o.mta = a.thrust;
+    }
+}
+
+impl DfacTask for AllocationTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            measurements,
+            d_linear,
+            d_angular,
+            attitude,
+            c_q,
+            ita,
+            mta,
+            mtq,
+            applied,
+            health,
+            ..
+        } = bus;
+        let i = AllocationIn {
+            d_linear,
+            d_angular,
+            c_q,
+            ita,
+            attitude,
+            measurements,
+        };
+        let o = AllocationOut {
+            mta,
+            mtq,
+            applied,
+            health: &mut health.allocation,
+        };
+        self.step(&i, o);
         Ok(())
     }
 }
 
-/// The command output: the frame's command with its mode and health, and the safe-mode
-/// command beside it. A non-finite command (it cannot happen: defence) is a fault.
+/// The command output: the frame's command with its mode and health (the OR of the tasks'
+/// words), and the safe-mode command beside it. A non-finite command (it cannot happen:
+/// defence) is a fault.
 #[derive(Clone, Debug)]
 pub struct OutputTask {
     last_good: CommandFrame,
     counters: Counters,
 }
 
-impl DfacTask for OutputTask {
-    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
-        let s = &bus.sensors;
-        let mut health = bus.health;
-        let mode = if bus.attitude.acquiring {
+/// What the output task reads.
+struct OutputIn<'a> {
+    sensors: &'a SensorFrame,
+    health: &'a Health,
+    attitude: &'a AttitudeEstimate,
+    ita: &'a ItaCommand,
+    mta: &'a [f64; N_MTA],
+    mtq: &'a [f64; 3],
+}
+
+impl OutputTask {
+    fn step(
+        &mut self,
+        i: &OutputIn<'_>,
+        command: &mut CommandFrame,
+        safe: &mut CommandFrame,
+    ) -> Result<(), Fault> {
+        let s = i.sensors;
+        let mut health = i.health.merged();
+        let mode = if i.attitude.acquiring {
             health |= health::ACQUISITION;
-            if bus.attitude.shadow {
+            if i.attitude.shadow {
                 health |= health::FINE_SHADOW;
             }
             self.counters.acquisition = self.counters.acquisition.saturating_add(1);
@@ -897,11 +1138,11 @@ impl DfacTask for OutputTask {
         let cmd = CommandFrame {
             frame: s.frame,
             time: s.time,
-            ita_thrust: bus.ita.thrust,
-            mta_thrust: bus.mta,
+            ita_thrust: i.ita.thrust,
+            mta_thrust: *i.mta,
             mode,
             health,
-            mtq_dipole: bus.mtq,
+            mtq_dipole: *i.mtq,
         };
         let finite = cmd.ita_thrust.is_finite()
             && cmd.mta_thrust.iter().all(|x| x.is_finite())
@@ -909,13 +1150,38 @@ impl DfacTask for OutputTask {
         if finite {
             self.last_good = cmd;
         }
-        bus.safe = safe_command(&self.last_good, s.frame, s.time);
+        *safe = safe_command(&self.last_good, s.frame, s.time);
         if finite {
-            bus.command = cmd;
+            *command = cmd;
             Ok(())
         } else {
             Err(Fault("non-finite command"))
         }
+    }
+}
+
+impl DfacTask for OutputTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            sensors,
+            attitude,
+            ita,
+            mta,
+            mtq,
+            health,
+            command,
+            safe,
+            ..
+        } = bus;
+        let i = OutputIn {
+            sensors,
+            health,
+            attitude,
+            ita,
+            mta,
+            mtq,
+        };
+        self.step(&i, command, safe)
     }
 }
 
