@@ -203,3 +203,184 @@ impl Allocator {
         }
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use proptest::prelude::*;
+
+    /// The design's maximum thrust per unit, N.
+    const MAX: f64 = 1.5e-3;
+
+    /// B_m of a two-ring design like the default scenario's (rings at x = +-2.5 m, radius
+    /// 0.5 m, cant 20 deg), built here from its geometry with exact azimuth unit vectors:
+    /// columns (F_y, F_z, C_x, C_y, C_z) per newton, front ring (azimuth 0, 90, 180, 270 deg)
+    /// then rear.
+    pub(crate) fn two_rings() -> SMatrix<f64, 5, N_MTA> {
+        let (arm, rho, cant) = (2.5, 0.5, 20f64.to_radians());
+        let (sin_az, cos_az) = ([0.0, 1.0, 0.0, -1.0], [1.0, 0.0, -1.0, 0.0]);
+        let mut b = SMatrix::<f64, 5, N_MTA>::zeros();
+        for k in 0..N_MTA {
+            let (x, sense) = if k < 4 { (arm, 1.0) } else { (-arm, -1.0) };
+            let (s, c) = (sin_az[k % 4], cos_az[k % 4]);
+            let e_r = Vector3::new(0.0, c, s);
+            let e_t = Vector3::new(0.0, -s, c);
+            let p = Vector3::new(x, 0.0, 0.0) + e_r * rho;
+            // Radially inward, canted towards the tangent (opposite senses on the two rings).
+            let d = e_r * -libm::cos(cant) + e_t * (sense * libm::sin(cant));
+            let t = p.cross(&d);
+            b.set_column(k, &SVector::<f64, 5>::new(d.y, d.z, t.x, t.y, t.z));
+        }
+        b
+    }
+
+    fn allocator() -> Allocator {
+        Allocator::new(two_rings(), MAX).unwrap()
+    }
+
+    /// The wrench the thrusts `u` give.
+    fn wrench(a: &Allocator, u: &[f64; N_MTA]) -> Demand {
+        a.matrix() * SVector::<f64, N_MTA>::from_column_slice(u)
+    }
+
+    /// How far `solve_exact` may move a thrust for `d`: it accepts thrusts up to
+    /// 1e-12 max(max, |B^+ d|) outside [0, max] (round-off on the feasibility boundary, where
+    /// every saturated allocation ends) and clamps them into the box.
+    fn shift(a: &Allocator, d: &Demand) -> f64 {
+        1e-12 * a.max.max((a.pinv * d).amax())
+    }
+
+    /// Wrench tolerance for the delivered demand `d`, N and N m: the clamp's shift times the
+    /// largest row sum of |B|. The round-off of B^+ d and of the null-space shifts is below
+    /// (3e-17 measured inside the envelope, 6e-16 with a clamp active: under this bound,
+    /// 2e-14 here); a missed or wrongly scaled component would be off by 1e-9 of the demand at
+    /// least (the smallest tested component is 5e-5).
+    fn tol(a: &Allocator, d: &Demand) -> f64 {
+        let rows = a.matrix().abs() * SVector::<f64, N_MTA>::repeat(1.0);
+        rows.amax() * shift(a, d)
+    }
+
+    fn within_limits(u: &[f64; N_MTA]) -> bool {
+        u.iter().all(|&x| (0.0..=MAX).contains(&x))
+    }
+
+    fn assert_wrench(a: &Allocator, u: &[f64; N_MTA], want: &Demand) {
+        let got = wrench(a, u);
+        let tol = tol(a, want);
+        for i in 0..5 {
+            assert!(
+                (got[i] - want[i]).abs() <= tol,
+                "component {i}: delivered {:e}, wanted {:e} (tolerance {tol:e})",
+                got[i],
+                want[i],
+            );
+        }
+    }
+
+    #[test]
+    fn a_demand_inside_the_envelope_is_met_exactly_with_the_least_thrust() {
+        let a = allocator();
+        let d = Demand::new(2e-4, -1e-4, 5e-5, 4e-4, -3e-4);
+        let r = a.allocate(&d);
+        assert_eq!((r.force_scale, r.torque_scale), (1.0, 1.0));
+        assert!(within_limits(&r.thrust), "{:?}", r.thrust);
+        assert_wrench(&a, &r.thrust, &d);
+        // Least thrust: at the smallest alpha a ring's smallest pair-A and pair-B thrusts sum
+        // to zero, so both are zero (to the clamp's shift, 1.5e-15 N); one more alpha than
+        // needed would lift every thrust above it.
+        let min = r.thrust.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(min.abs() <= shift(&a, &d), "smallest thrust {min:e}");
+    }
+
+    #[test]
+    fn a_saturating_lateral_demand_drops_force_first_and_keeps_the_torques() {
+        let a = allocator();
+        // 5 mN lateral: beyond what eight 1.5 mN units give sideways; small torques.
+        let d = Demand::new(5e-3, 0.0, 5e-5, 4e-4, -3e-4);
+        assert!(a.solve_exact(&d).is_none());
+        let r = a.allocate(&d);
+        assert_eq!(r.torque_scale, 1.0);
+        assert!(
+            r.force_scale > 0.0 && r.force_scale < 1.0,
+            "{}",
+            r.force_scale
+        );
+        assert!(within_limits(&r.thrust), "{:?}", r.thrust);
+        let fs = r.force_scale;
+        assert_wrench(
+            &a,
+            &r.thrust,
+            &Demand::new(d[0] * fs, 0.0, d[2], d[3], d[4]),
+        );
+        // The largest fraction that fits, to the bisection's 2^-24 step: one step more does
+        // not fit (the feasible fractions are an interval from 0, the set being convex).
+        let more = fs + libm::ldexp(1.0, -24);
+        assert!(a
+            .solve_exact(&Demand::new(d[0] * more, 0.0, d[2], d[3], d[4]))
+            .is_none());
+    }
+
+    #[test]
+    fn torques_beyond_reach_are_scaled_to_the_largest_fraction_that_fits() {
+        let a = allocator();
+        // 1 N m of roll: the cant's lever gives ~0.34 m per newton, 4 units per sense.
+        let d = Demand::new(1e-4, 0.0, 1.0, 0.0, 0.0);
+        let r = a.allocate(&d);
+        assert!(
+            r.torque_scale > 0.0 && r.torque_scale < 1.0,
+            "{}",
+            r.torque_scale
+        );
+        assert!(within_limits(&r.thrust), "{:?}", r.thrust);
+        let (fs, ts) = (r.force_scale, r.torque_scale);
+        assert_wrench(&a, &r.thrust, &Demand::new(d[0] * fs, 0.0, ts, 0.0, 0.0));
+        let more = ts + libm::ldexp(1.0, -24);
+        assert!(a
+            .solve_exact(&Demand::new(0.0, 0.0, more, 0.0, 0.0))
+            .is_none());
+    }
+
+    #[test]
+    fn a_geometry_or_a_limit_the_closed_form_does_not_hold_for_is_refused() {
+        let mut b = two_rings();
+        b[(0, 1)] += 0.1; // unit 1 pushes harder sideways: all-ones is no longer null
+        assert!(matches!(
+            Allocator::new(b, MAX),
+            Err(AllocationError::NullSpace { which: 0, .. })
+        ));
+        for max in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                Allocator::new(two_rings(), max),
+                Err(AllocationError::MaxThrust(_))
+            ));
+        }
+    }
+
+    proptest! {
+        /// Whatever the demand: thrusts within [0, max], the fractions in [0, 1], and the
+        /// delivered wrench is the demand with those fractions applied.
+        #[test]
+        fn any_demand_gives_thrusts_within_limits_and_the_scaled_wrench(
+            f in proptest::array::uniform2(-1e-2f64..1e-2),
+            c in proptest::array::uniform3(-1e-2f64..1e-2),
+        ) {
+            let a = allocator();
+            let d = Demand::new(f[0], f[1], c[0], c[1], c[2]);
+            let r = a.allocate(&d);
+            prop_assert!(within_limits(&r.thrust), "{:?}", r.thrust);
+            prop_assert!((0.0..=1.0).contains(&r.force_scale));
+            prop_assert!((0.0..=1.0).contains(&r.torque_scale));
+            if a.solve_exact(&d).is_some() {
+                prop_assert_eq!((r.force_scale, r.torque_scale), (1.0, 1.0));
+            }
+            let (fs, ts) = (r.force_scale, r.torque_scale);
+            let want = Demand::new(f[0] * fs, f[1] * fs, c[0] * ts, c[1] * ts, c[2] * ts);
+            let got = wrench(&a, &r.thrust);
+            let tol = tol(&a, &want);
+            for i in 0..5 {
+                prop_assert!((got[i] - want[i]).abs() <= tol, "{i}: {got:?} {want:?}");
+            }
+        }
+    }
+}

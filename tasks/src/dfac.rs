@@ -1493,3 +1493,524 @@ fn positive(name: &'static str, value: f64) -> Result<(), DfacError> {
 fn finite3(v: &[f64; 3], max: f64) -> bool {
     v.iter().all(|x| x.is_finite() && x.abs() <= max)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::EigenvalueSets;
+
+    const R: f64 = 6.63e6; // m: 255 km altitude
+    const V: f64 = 7.754e3; // m/s: circular speed there
+
+    /// The default scenario's fine-pointing sets and design values (the MTA design, or the
+    /// torquers as flown).
+    fn config(torquers: Option<TorquerLimits>) -> DfacConfig {
+        DfacConfig {
+            eigenvalues: EigenvalueSets {
+                ml1_linear: [0.0, 0.7, 0.75],
+                ml1_angular: [0.0, 0.985, 0.99],
+                ml2: [0.9995, 0.99945, 0.9994, 0.99935, 0.9993],
+                ml3: [0.97, 0.975, 0.98, 0.985],
+                attitude: [0.9994, 0.9992],
+            },
+            acquisition: None,
+            nominal: Nominal {
+                t: 0.1,
+                gps_period: 1.0,
+                gps_latency: 0.2,
+                mass: 1050.0,
+                inertia: [173.8, 2823.9, 2796.6],
+                b_ita: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                b_mta: crate::allocation::tests::two_rings(),
+                mta_max: 1.5e-3,
+                ita_range: [1e-3, 20e-3],
+                ita_slew: 2.5e-3,
+                ita_resolution: 12e-6,
+                torquers,
+            },
+        }
+    }
+
+    /// A sensor frame with every measurement valid and in range: a GPS fix sampled `lag`
+    /// frames ago on a circular equatorial orbit, the body on the J2000 axes.
+    fn sensors(frame: u64, lag: u64) -> SensorFrame {
+        let t = frame as f64 * 0.1;
+        let tag = (frame - lag) as f64 * 0.1;
+        let w = V / R;
+        let (s, c) = (libm::sin(w * tag), libm::cos(w * tag));
+        SensorFrame {
+            frame,
+            time: t,
+            valid: sensor_valid::GRAD_LINEAR
+                | sensor_valid::GRAD_ANGULAR
+                | sensor_valid::GPS
+                | sensor_valid::STU,
+            stu_unit: 0,
+            grad_linear: [-1e-5, 2e-7, -3e-7],
+            grad_angular: [1e-8, -2e-8, 3e-8],
+            gps_position: [R * c, R * s, 0.0],
+            gps_velocity: [-V * s, V * c, 0.0],
+            gps_time: tag,
+            stu_quaternion: [1.0, 0.0, 0.0, 0.0],
+            magnetometer: [0.0; 3],
+        }
+    }
+
+    /// A bus whose every task output holds a value no task writes, so that a write shows.
+    fn poisoned() -> Bus {
+        let cmd = CommandFrame {
+            frame: 77,
+            time: 7.7,
+            ita_thrust: 1.0,
+            mta_thrust: [1.0; N_MTA],
+            mode: 99,
+            health: u32::MAX,
+            mtq_dipole: [1.0; 3],
+        };
+        Bus {
+            sensors: SensorFrame::default(),
+            measurements: Measurements {
+                grad_linear: Some([1.0; 3]),
+                grad_angular: Some([1.0; 3]),
+                stu: None,
+                field: Some([1.0; 3]),
+            },
+            fix: None,
+            ml3_correction: CorrectionOutput::default(),
+            reference: Some(Reference {
+                r_o: Matrix3::identity(),
+                w_l: 1.0,
+                w_l_dot: 1.0,
+            }),
+            d_linear: [1.0; 3],
+            d_angular: [1.0; 3],
+            attitude: AttitudeEstimate {
+                active: true,
+                q: [1.0; 3],
+                ..AttitudeEstimate::default()
+            },
+            c_q: [1.0; 3],
+            ita: ItaCommand { thrust: 1.0 },
+            mta: [1.0; N_MTA],
+            mtq: [1.0; 3],
+            applied: Some(Applied {
+                linear: [1e-6; 3],
+                angular: [1e-9; 3],
+                attitude: [1e-9; 3],
+                kin: [0.0; 3],
+            }),
+            health: Health {
+                hygiene: u32::MAX,
+                ml3_propagation: u32::MAX,
+                drag_free: u32::MAX,
+                allocation: u32::MAX,
+            },
+            command: cmd,
+            safe: cmd,
+        }
+    }
+
+    /// The fields (and health words, and ML1 elements) that differ between `a` and `b`.
+    /// Destructured whole: a field added to the bus does not compile until it is listed.
+    fn changed(a: &Bus, b: &Bus) -> Vec<&'static str> {
+        let Bus {
+            sensors,
+            measurements,
+            fix,
+            ml3_correction,
+            reference,
+            d_linear,
+            d_angular,
+            attitude,
+            c_q,
+            ita,
+            mta,
+            mtq,
+            applied,
+            health,
+            command,
+            safe,
+        } = a;
+        let Health {
+            hygiene,
+            ml3_propagation,
+            drag_free,
+            allocation,
+        } = health;
+        let mut out = Vec::new();
+        let mut check = |name: &'static str, same: bool| {
+            if !same {
+                out.push(name);
+            }
+        };
+        check("sensors", *sensors == b.sensors);
+        check("measurements", *measurements == b.measurements);
+        check("fix", *fix == b.fix);
+        check("ml3_correction", *ml3_correction == b.ml3_correction);
+        check("reference", *reference == b.reference);
+        const LIN: [&str; 3] = ["d_linear[0]", "d_linear[1]", "d_linear[2]"];
+        const ANG: [&str; 3] = ["d_angular[0]", "d_angular[1]", "d_angular[2]"];
+        for c in 0..3 {
+            check(LIN[c], d_linear[c] == b.d_linear[c]);
+            check(ANG[c], d_angular[c] == b.d_angular[c]);
+        }
+        check("attitude", *attitude == b.attitude);
+        check("c_q", *c_q == b.c_q);
+        check("ita", *ita == b.ita);
+        check("mta", *mta == b.mta);
+        check("mtq", *mtq == b.mtq);
+        check("applied", *applied == b.applied);
+        check("health.hygiene", *hygiene == b.health.hygiene);
+        check(
+            "health.ml3_propagation",
+            *ml3_propagation == b.health.ml3_propagation,
+        );
+        check("health.drag_free", *drag_free == b.health.drag_free);
+        check("health.allocation", *allocation == b.health.allocation);
+        check("command", *command == b.command);
+        check("safe", *safe == b.safe);
+        out
+    }
+
+    /// What each task of the schedule may write (its own outputs).
+    fn owned(task: &str) -> &'static [&'static str] {
+        match task {
+            names::HYGIENE => &["measurements", "fix", "health.hygiene"],
+            names::ML3_PROPAGATION => &["reference", "health.ml3_propagation"],
+            "ml1_lin_x" => &["d_linear[0]"],
+            "ml1_lin_y" => &["d_linear[1]"],
+            "ml1_lin_z" => &["d_linear[2]"],
+            "ml1_ang_x" => &["d_angular[0]"],
+            "ml1_ang_y" => &["d_angular[1]"],
+            "ml1_ang_z" => &["d_angular[2]"],
+            names::ML2 => &["attitude"],
+            names::ATTITUDE_LAW => &["c_q"],
+            names::DRAG_FREE_LAW => &["ita", "health.drag_free"],
+            names::ALLOCATION => &["mta", "mtq", "applied", "health.allocation"],
+            names::OUTPUT => &["command", "safe"],
+            names::ML3_CORRECTION => &["ml3_correction"],
+            _ => &[],
+        }
+    }
+
+    /// Runs the 10 Hz chain on `bus` for `frame`, checking that each task wrote only its own
+    /// outputs; gives back what each one changed.
+    fn chain(
+        tasks: &mut DfacTasks,
+        frame: u64,
+        bus: &mut Bus,
+    ) -> Vec<(&'static str, Vec<&'static str>)> {
+        let (chain, _) = tasks.table();
+        let mut writes = Vec::new();
+        for (decl, task) in chain {
+            let before = *bus;
+            task.run(frame, bus).unwrap();
+            let w = changed(&before, bus);
+            for f in &w {
+                assert!(
+                    owned(decl.name).contains(f),
+                    "{} wrote {f}, not one of its outputs {:?}",
+                    decl.name,
+                    owned(decl.name)
+                );
+            }
+            writes.push((decl.name, w));
+        }
+        writes
+    }
+
+    #[test]
+    fn a_frame_through_the_set_has_each_output_written_by_its_task_only() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        let mut bus = poisoned();
+        bus.sensors = sensors(0, 0);
+        let writes = chain(&mut tasks, 0, &mut bus);
+        // Every output is overwritten in the frame (the MTA design leaves the torquers alone,
+        // and the fix is a latch the hygiene writes when a GPS fix is accepted, as here).
+        for (name, w) in &writes {
+            let must: Vec<&str> = owned(name)
+                .iter()
+                .copied()
+                .filter(|f| *f != "mtq")
+                .collect();
+            assert_eq!(w, &must, "{name}");
+        }
+        let s = bus.sensors;
+        // Hygiene: all accepted, unchanged; its word clear.
+        assert_eq!(
+            bus.measurements,
+            Measurements {
+                grad_linear: Some(s.grad_linear),
+                grad_angular: Some(s.grad_angular),
+                stu: Some(UnitQuaternion::identity()),
+                field: None,
+            }
+        );
+        assert_eq!(
+            bus.fix,
+            Some(Fix {
+                arrived: 0,
+                tag: 0,
+                pv: Pv {
+                    r: Vector3::from(s.gps_position),
+                    v: Vector3::from(s.gps_velocity),
+                },
+            })
+        );
+        assert_eq!(bus.health.hygiene, 0);
+        // No correction yet: no reference, ML2 and the attitude law idle.
+        assert_eq!(bus.reference, None);
+        assert_eq!(bus.health.ml3_propagation, health::REFERENCE_NOT_READY);
+        assert_eq!(
+            bus.attitude,
+            AttitudeEstimate {
+                fine: true,
+                ..AttitudeEstimate::default()
+            }
+        );
+        assert_eq!(bus.c_q, [0.0; 3]);
+        // The ITA on its range and resolution grid, the MTAs within their limits.
+        let u = bus.ita.thrust;
+        assert!((1e-3..=20e-3).contains(&u), "{u}");
+        // A whole number of 12 uN steps, to the round-off of q * r (a few ulp of q ~ 1e3).
+        let q = u / 12e-6;
+        assert!((q - libm::round(q)).abs() < 1e-9, "{q}");
+        assert!(bus.mta.iter().all(|x| (0.0..=1.5e-3).contains(x)));
+        // The command: the tasks' outputs, the OR of the words, the frame's number and time.
+        let c = bus.command;
+        assert_eq!(
+            c,
+            CommandFrame {
+                frame: 0,
+                time: 0.0,
+                ita_thrust: u,
+                mta_thrust: bus.mta,
+                mode: mode::DFAC,
+                health: bus.health.merged(),
+                mtq_dipole: bus.mtq,
+            }
+        );
+        assert!(c.health & health::REFERENCE_NOT_READY != 0);
+        assert_eq!(bus.safe, safe_command(&c, 0, 0.0));
+    }
+
+    #[test]
+    fn as_flown_the_allocation_writes_the_torquers_and_zero_mtas() {
+        let lim = TorquerLimits {
+            max_dipole: 400.0,
+            resolution: 0.2,
+            max_accel: 1e-6,
+        };
+        let mut tasks = DfacTasks::new(&config(Some(lim))).unwrap();
+        let mut bus = poisoned();
+        bus.sensors = sensors(0, 0);
+        bus.sensors.valid |= sensor_valid::MAGNETOMETER;
+        bus.sensors.magnetometer = [2.1e-5, -1.3e-5, 3.4e-5];
+        let writes = chain(&mut tasks, 0, &mut bus);
+        let alloc = &writes
+            .iter()
+            .find(|(n, _)| *n == names::ALLOCATION)
+            .unwrap()
+            .1;
+        assert_eq!(alloc, &["mta", "mtq", "applied", "health.allocation"]);
+        assert_eq!(bus.mta, [0.0; N_MTA]);
+        // The attitude law is idle (no reference): no torque asked, no dipole, no flag.
+        assert_eq!(bus.mtq, [0.0; 3]);
+        assert_eq!(bus.health.allocation, 0);
+        assert_eq!(bus.command.mtq_dipole, bus.mtq);
+    }
+
+    #[test]
+    fn the_output_publishes_the_or_of_the_task_words_with_its_mode_flags() {
+        let words = Health {
+            hygiene: health::STU_MISSING | health::GPS_REJECTED,
+            ml3_propagation: health::REFERENCE_NOT_READY,
+            drag_free: health::ITA_SATURATED,
+            allocation: health::MTA_FORCE_DROPPED,
+        };
+        let or = health::STU_MISSING
+            | health::GPS_REJECTED
+            | health::REFERENCE_NOT_READY
+            | health::ITA_SATURATED
+            | health::MTA_FORCE_DROPPED;
+        assert_eq!(words.merged(), or);
+        // Each word on its own reaches the command (no word is dropped by the merge).
+        for w in [
+            Health {
+                hygiene: 1,
+                ..Health::default()
+            },
+            Health {
+                ml3_propagation: 2,
+                ..Health::default()
+            },
+            Health {
+                drag_free: 4,
+                ..Health::default()
+            },
+            Health {
+                allocation: 8,
+                ..Health::default()
+            },
+        ] {
+            assert_ne!(w.merged(), 0, "{w:?}");
+        }
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        for (acquiring, shadow, mode, extra) in [
+            (false, false, mode::DFAC, 0),
+            (true, false, mode::ACQUISITION, health::ACQUISITION),
+            (
+                true,
+                true,
+                mode::ACQUISITION,
+                health::ACQUISITION | health::FINE_SHADOW,
+            ),
+        ] {
+            let mut bus = Bus {
+                health: words,
+                attitude: AttitudeEstimate {
+                    acquiring,
+                    shadow,
+                    ..AttitudeEstimate::default()
+                },
+                ..Bus::default()
+            };
+            let before = bus;
+            tasks.output.run(0, &mut bus).unwrap();
+            assert_eq!(bus.command.health, or | extra);
+            assert_eq!(bus.command.mode, mode);
+            // The output reads the words, it does not clear them.
+            assert_eq!(changed(&before, &bus), ["command", "safe"]);
+        }
+    }
+
+    #[test]
+    fn each_task_overwrites_its_own_health_word_every_frame() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        // Frame 0: no star tracker, a linear measurement out of range (1 m/s^2), no
+        // correction yet.
+        let mut s = sensors(0, 0);
+        s.valid &= !sensor_valid::STU;
+        s.grad_linear[1] = 1.0;
+        let mut bus = Bus {
+            sensors: s,
+            ..Bus::default()
+        };
+        chain(&mut tasks, 0, &mut bus);
+        assert_eq!(
+            bus.health.hygiene,
+            health::STU_MISSING | health::GRAD_LINEAR_REJECTED
+        );
+        assert_eq!(bus.health.ml3_propagation, health::REFERENCE_NOT_READY);
+        // No drag measured yet: the ITA demand is below its range.
+        assert!(bus.health.drag_free & health::ITA_SATURATED != 0);
+        assert_eq!(
+            bus.health.drag_free & !(health::ITA_SATURATED | health::ITA_SLEW_LIMITED),
+            0
+        );
+        assert_eq!(
+            bus.health.allocation & !(health::MTA_FORCE_DROPPED | health::MTA_TORQUE_SCALED),
+            0
+        );
+        assert_eq!(bus.command.health, bus.health.merged());
+        // Frame 1, every measurement good: the hygiene's word is clear again (overwritten, not
+        // accumulated), the others keep only what is still true.
+        bus.sensors = sensors(1, 1);
+        chain(&mut tasks, 1, &mut bus);
+        assert_eq!(bus.health.hygiene, 0);
+        assert_eq!(bus.health.ml3_propagation, health::REFERENCE_NOT_READY);
+        assert_eq!(bus.command.health, bus.health.merged());
+        assert_eq!(
+            bus.command.health & (health::STU_MISSING | health::GRAD_LINEAR_REJECTED),
+            0
+        );
+    }
+
+    #[test]
+    fn the_let_view_samples_the_fix_and_publishes_the_correction_only() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        let mut bus = poisoned();
+        bus.sensors = sensors(0, 0);
+        chain(&mut tasks, 0, &mut bus);
+        assert!(bus.fix.is_some());
+        // Sample: the view gets the fix and nothing else.
+        let mut view = Bus::default();
+        Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+        assert_eq!(
+            view,
+            Bus {
+                fix: bus.fix,
+                ..Bus::default()
+            }
+        );
+        assert_eq!(CorrectionInput::of(&view), CorrectionInput::of(&bus));
+        // The name is not what routes the copy: the types are.
+        let mut other = Bus::default();
+        Bus::sample("", &mut other, &bus);
+        assert_eq!(other, view);
+        // The release on the view writes its output and nothing else: the first fix starts
+        // the ring, the correction is for the deadline (release + period).
+        let (_, (decl, corr)) = tasks.table();
+        let release = u64::from(decl.offset);
+        let before = view;
+        corr.run(release, &mut view).unwrap();
+        assert_eq!(changed(&before, &view), ["ml3_correction"]);
+        let c = view.ml3_correction.correction.unwrap();
+        assert_eq!(c.frame, release + u64::from(decl.period));
+        // Publish: the bus gets the correction and nothing else of the view (whose other
+        // fields are poisoned here to show it).
+        let mut view = Bus {
+            ml3_correction: view.ml3_correction,
+            ..poisoned()
+        };
+        view.fix = None;
+        let before = bus;
+        Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+        assert_eq!(
+            bus,
+            Bus {
+                ml3_correction: view.ml3_correction,
+                ..before
+            }
+        );
+    }
+
+    #[test]
+    fn frames_through_the_set_and_its_let_boundary_reach_the_reference_at_the_deadline() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        let (mut bus, mut view) = (Bus::default(), Bus::default());
+        let (period, offset) = correction_release(&tasks.nominal);
+        assert_eq!((period, offset), (10, 3)); // 1 s GPS period, 0.2 s latency, at 10 Hz
+        for k in 0..30u64 {
+            let released = k % u64::from(period) == u64::from(offset);
+            if released {
+                Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+                Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+            }
+            // A fix every second, delivered 2 frames after it was sampled.
+            bus.sensors = sensors(k, 2.min(k));
+            if k % 10 != 2 {
+                bus.sensors.valid &= !sensor_valid::GPS;
+            }
+            chain(&mut tasks, k, &mut bus);
+            if released {
+                let (_, (_, corr)) = tasks.table();
+                corr.run(k, &mut view).unwrap();
+            }
+            // The first correction (released at frame 3 with the fix of frame 2) becomes
+            // visible at its deadline, frame 13, and the propagation adopts it there.
+            let ready = k >= 13;
+            assert_eq!(bus.reference.is_some(), ready, "frame {k}");
+            assert_eq!(
+                bus.command.health & health::REFERENCE_NOT_READY == 0,
+                ready,
+                "frame {k}"
+            );
+            assert_eq!(bus.command.health, bus.health.merged(), "frame {k}");
+            assert_eq!(bus.command.mode, mode::DFAC);
+        }
+        // With a reference and a star-tracker attitude, ML2 runs and the attitude law acts.
+        assert!(bus.attitude.active);
+        assert!(bus.c_q.iter().any(|x| *x != 0.0));
+    }
+}
