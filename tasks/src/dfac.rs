@@ -441,7 +441,8 @@ impl Bus {
     }
 }
 
-/// A DFAC task: one release on the bus (or on its LET view).
+/// A DFAC task: one release on the bus (or on its LET view). The DFAC's implementations
+/// only destructure the bus and hand their own outputs, mutably, to the task's step.
 pub trait DfacTask {
     /// Runs release `frame`.
     fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault>;
@@ -1672,49 +1673,43 @@ mod tests {
         out
     }
 
-    /// What each task of the schedule may write (its own outputs).
-    fn owned(task: &str) -> &'static [&'static str] {
-        match task {
-            names::HYGIENE => &["measurements", "fix", "health.hygiene"],
-            names::ML3_PROPAGATION => &["reference", "health.ml3_propagation"],
-            "ml1_lin_x" => &["d_linear[0]"],
-            "ml1_lin_y" => &["d_linear[1]"],
-            "ml1_lin_z" => &["d_linear[2]"],
-            "ml1_ang_x" => &["d_angular[0]"],
-            "ml1_ang_y" => &["d_angular[1]"],
-            "ml1_ang_z" => &["d_angular[2]"],
-            names::ML2 => &["attitude"],
-            names::ATTITUDE_LAW => &["c_q"],
-            names::DRAG_FREE_LAW => &["ita", "health.drag_free"],
-            names::ALLOCATION => &["mta", "mtq", "applied", "health.allocation"],
-            names::OUTPUT => &["command", "safe"],
-            names::ML3_CORRECTION => &["ml3_correction"],
-            _ => &[],
-        }
-    }
+    /// What each task may write (its own outputs), in the schedule table's order.
+    const OWNED: [&[&str]; N_TASKS] = [
+        &["measurements", "fix", "health.hygiene"],
+        &["reference", "health.ml3_propagation"],
+        &["d_linear[0]"],
+        &["d_linear[1]"],
+        &["d_linear[2]"],
+        &["d_angular[0]"],
+        &["d_angular[1]"],
+        &["d_angular[2]"],
+        &["attitude"],
+        &["c_q"],
+        &["ita", "health.drag_free"],
+        &["mta", "mtq", "applied", "health.allocation"],
+        &["command", "safe"],
+        &["ml3_correction"],
+    ];
+    const ALLOCATION: usize = 11;
 
     /// Runs the 10 Hz chain on `bus` for `frame`, checking that each task wrote only its own
-    /// outputs; gives back what each one changed.
-    fn chain(
-        tasks: &mut DfacTasks,
-        frame: u64,
-        bus: &mut Bus,
-    ) -> Vec<(&'static str, Vec<&'static str>)> {
+    /// outputs; gives back what each one changed, in the table's order.
+    fn chain(tasks: &mut DfacTasks, frame: u64, bus: &mut Bus) -> Vec<Vec<&'static str>> {
         let (chain, _) = tasks.table();
         let mut writes = Vec::new();
-        for (decl, task) in chain {
+        for (i, (decl, task)) in chain.into_iter().enumerate() {
             let before = *bus;
             task.run(frame, bus).unwrap();
             let w = changed(&before, bus);
             for f in &w {
                 assert!(
-                    owned(decl.name).contains(f),
+                    OWNED[i].contains(f),
                     "{} wrote {f}, not one of its outputs {:?}",
                     decl.name,
-                    owned(decl.name)
+                    OWNED[i]
                 );
             }
-            writes.push((decl.name, w));
+            writes.push(w);
         }
         writes
     }
@@ -1722,18 +1717,15 @@ mod tests {
     #[test]
     fn a_frame_through_the_set_has_each_output_written_by_its_task_only() {
         let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        assert_eq!(tasks.schedule()[ALLOCATION].name, names::ALLOCATION);
         let mut bus = poisoned();
         bus.sensors = sensors(0, 0);
         let writes = chain(&mut tasks, 0, &mut bus);
         // Every output is overwritten in the frame (the MTA design leaves the torquers alone,
         // and the fix is a latch the hygiene writes when a GPS fix is accepted, as here).
-        for (name, w) in &writes {
-            let must: Vec<&str> = owned(name)
-                .iter()
-                .copied()
-                .filter(|f| *f != "mtq")
-                .collect();
-            assert_eq!(w, &must, "{name}");
+        for (i, w) in writes.iter().enumerate() {
+            let must: Vec<&str> = OWNED[i].iter().copied().filter(|f| *f != "mtq").collect();
+            assert_eq!(w, &must, "task {i}");
         }
         let s = bus.sensors;
         // Hygiene: all accepted, unchanged; its word clear.
@@ -1807,12 +1799,7 @@ mod tests {
         bus.sensors.valid |= sensor_valid::MAGNETOMETER;
         bus.sensors.magnetometer = [2.1e-5, -1.3e-5, 3.4e-5];
         let writes = chain(&mut tasks, 0, &mut bus);
-        let alloc = &writes
-            .iter()
-            .find(|(n, _)| *n == names::ALLOCATION)
-            .unwrap()
-            .1;
-        assert_eq!(alloc, &["mta", "mtq", "applied", "health.allocation"]);
+        assert_eq!(writes[ALLOCATION], OWNED[ALLOCATION]);
         assert_eq!(bus.mta, [0.0; N_MTA]);
         // The attitude law is idle (no reference): no torque asked, no dipole, no flag.
         assert_eq!(bus.mtq, [0.0; 3]);
