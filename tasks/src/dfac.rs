@@ -326,8 +326,66 @@ pub struct Applied {
     pub kin: [f64; 3],
 }
 
-/// The channels between the DFAC tasks: one field per channel, each written by one task.
-/// The caller writes `sensors` before a frame and reads `command` (or `safe`) after it.
+/// The health words, one per task that raises flags ([`health`]). Each task overwrites its
+/// own word in every release; the output task publishes their OR (with its own mode flags),
+/// so no task reads or clears another's flags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Health {
+    /// Input hygiene: rejected, missing and switched measurements, the GPS timeout.
+    pub hygiene: u32,
+    /// ML3 propagation: the reference is not ready.
+    pub ml3_propagation: u32,
+    /// Drag-free law: ITA range and slew limits.
+    pub drag_free: u32,
+    /// Allocation: MTA force dropped, torque scaled; as flown, torquer saturation and no
+    /// field.
+    pub allocation: u32,
+}
+
+impl Health {
+    /// The OR of every task's word: the frame's flags as the command carries them (before
+    /// the output task's mode flags).
+    #[inline]
+    pub fn merged(&self) -> u32 {
+        let Self {
+            hygiene,
+            ml3_propagation,
+            drag_free,
+            allocation,
+        } = *self;
+        hygiene | ml3_propagation | drag_free | allocation
+    }
+}
+
+/// What the ML3 correction (the LET task) reads: sampled from the bus into its view at its
+/// release, so a fix the hygiene latches later in its period is not seen before the next.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CorrectionInput {
+    /// The latest accepted GPS fix (the hygiene's latch).
+    pub fix: Option<Fix>,
+}
+
+impl CorrectionInput {
+    /// The inputs as they are on `bus` (the live bus at the release, the view in the run).
+    #[inline]
+    pub fn of(bus: &Bus) -> Self {
+        Self { fix: bus.fix }
+    }
+}
+
+/// What the ML3 correction writes: published from its view to the bus at its deadline (its
+/// next release), as one struct, so nothing else of the view ever reaches the bus.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CorrectionOutput {
+    /// The corrected state for a frame (`None`: no correction in that release).
+    pub correction: Option<Correction>,
+}
+
+/// The channels between the DFAC tasks, grouped by the one task that writes them. Each task's
+/// `run` destructures the bus into shared references to what it reads and mutable ones to its
+/// own outputs (the only place it touches the bus), so the borrow checker keeps one writer
+/// per field. The caller writes `sensors` before a frame and reads `command` (or `safe`)
+/// after it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Bus {
     /// External input: this frame's sensor frame.
@@ -336,13 +394,14 @@ pub struct Bus {
     pub measurements: Measurements,
     /// Hygiene: the latest accepted GPS fix (a latch; read by the ML3 correction at release).
     pub fix: Option<Fix>,
-    /// ML3 correction (published at its deadline): the corrected state for a frame.
-    pub correction: Option<Correction>,
+    /// ML3 correction (published at its deadline).
+    pub ml3_correction: CorrectionOutput,
     /// ML3 propagation: the LORF reference (`None` until a first correction).
     pub reference: Option<Reference>,
-    /// ML1: linear disturbance estimates for the coming frame, m/s^2.
+    /// ML1 (one element per axis task): linear disturbance estimates for the coming frame,
+    /// m/s^2.
     pub d_linear: [f64; 3],
-    /// ML1: angular disturbance estimates, rad/s^2.
+    /// ML1 (one element per axis task): angular disturbance estimates, rad/s^2.
     pub d_angular: [f64; 3],
     /// ML2: attitude estimates.
     pub attitude: AttitudeEstimate,
@@ -356,8 +415,8 @@ pub struct Bus {
     pub mtq: [f64; 3],
     /// Allocation: what was applied (`None` before the first frame's allocation).
     pub applied: Option<Applied>,
-    /// Health flags of this frame, each task adding its own ([`health`]).
-    pub health: u32,
+    /// Health flags of this frame, one word per task (each writes only its own).
+    pub health: Health,
     /// Output: this frame's command.
     pub command: CommandFrame,
     /// Output: the safe-mode command for this frame (ITA held at the last good thrust, MTAs
@@ -366,22 +425,24 @@ pub struct Bus {
 }
 
 impl Bus {
-    /// LET input of `task`, copied into its view at its release.
-    pub fn sample(task: &str, view: &mut Bus, published: &Bus) {
-        if task == names::ML3_CORRECTION {
-            view.fix = published.fix;
-        }
+    /// LET input of the DFAC's one LET task, the ML3 correction ([`CorrectionInput`]), copied
+    /// into its view at its release. The executive's task-name argument is not looked at: the
+    /// inputs are the type's, not a name's.
+    pub fn sample(_task: &str, view: &mut Bus, published: &Bus) {
+        // Destructured whole: a field added to the inputs does not compile until placed here.
+        let CorrectionInput { fix } = CorrectionInput::of(published);
+        view.fix = fix;
     }
 
-    /// LET output of `task`, copied from its view at its deadline.
-    pub fn publish(task: &str, published: &mut Bus, view: &Bus) {
-        if task == names::ML3_CORRECTION {
-            published.correction = view.correction;
-        }
+    /// LET output of the ML3 correction ([`CorrectionOutput`]), copied from its view at its
+    /// deadline (the task-name argument is not looked at).
+    pub fn publish(_task: &str, published: &mut Bus, view: &Bus) {
+        published.ml3_correction = view.ml3_correction;
     }
 }
 
-/// A DFAC task: one release on the bus (or on its LET view).
+/// A DFAC task: one release on the bus (or on its LET view). The DFAC's implementations
+/// only destructure the bus and hand their own outputs, mutably, to the task's step.
 pub trait DfacTask {
     /// Runs release `frame`.
     fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault>;
@@ -401,9 +462,29 @@ pub struct Hygiene {
 
 impl DfacTask for Hygiene {
     fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            sensors,
+            measurements,
+            fix,
+            health,
+            ..
+        } = bus;
+        self.step(frame, sensors, measurements, fix, &mut health.hygiene);
+        Ok(())
+    }
+}
+
+impl Hygiene {
+    fn step(
+        &mut self,
+        frame: u64,
+        s: &SensorFrame,
+        measurements: &mut Measurements,
+        latch: &mut Option<Fix>,
+        word: &mut u32,
+    ) {
         // The executive's frame is the DFAC's time base: the sensor frame's own number is
         // data (it is echoed in the command), never trusted as a time.
-        let s = &bus.sensors;
         let mut health = 0u32;
         let grad_linear = if s.valid & sensor_valid::GRAD_LINEAR != 0 {
             if finite3(&s.grad_linear, MAX_LINEAR) {
@@ -439,7 +520,7 @@ impl DfacTask for Hygiene {
                 && lag < (crate::ml3::HISTORY as f64 - 0.5)
                 && libm::round(lag) as u64 <= frame;
             if ok {
-                bus.fix = Some(Fix {
+                *latch = Some(Fix {
                     arrived: frame,
                     tag: frame - libm::round(lag) as u64,
                     pv: Pv { r, v },
@@ -496,14 +577,13 @@ impl DfacTask for Hygiene {
         {
             health |= health::GPS_LOST;
         }
-        bus.measurements = Measurements {
+        *measurements = Measurements {
             grad_linear,
             grad_angular,
             stu,
             field,
         };
-        bus.health = health;
-        Ok(())
+        *word = health;
     }
 }
 
@@ -522,7 +602,31 @@ impl Ml3PropagationTask {
 
 impl DfacTask for Ml3PropagationTask {
     fn run(&mut self, frame: u64, bus: &mut Bus) -> Result<(), Fault> {
-        self.ml3.step(frame, bus.correction);
+        let Bus {
+            ml3_correction,
+            reference,
+            health,
+            ..
+        } = bus;
+        self.step(
+            frame,
+            ml3_correction,
+            reference,
+            &mut health.ml3_propagation,
+        );
+        Ok(())
+    }
+}
+
+impl Ml3PropagationTask {
+    fn step(
+        &mut self,
+        frame: u64,
+        published: &CorrectionOutput,
+        reference: &mut Option<Reference>,
+        word: &mut u32,
+    ) {
+        self.ml3.step(frame, published.correction);
         let (r, v) = self.ml3.state();
         // LORF and its rotation rate about j_O, the turn rate of the velocity direction
         // w_L = (v x a) . j_O / v^2 (on a slightly eccentric orbit this differs from omega_O of
@@ -530,7 +634,7 @@ impl DfacTask for Ml3PropagationTask {
         // (v x a_dot) . j_O / v^2 - 2 w_L (v . a) / v^2 with a_dot = (da/dr) v from a central
         // difference of the on-board gravity along v: the reference generator's known inputs to
         // the attitude chains, smooth (no steps at GPS corrections).
-        bus.reference = self.ml3.ready().then(|| {
+        *reference = self.ml3.ready().then(|| {
             let r_o = lorf(&r, &v);
             let j = r_o.column(1).into_owned();
             let a = crate::ml3::gravity_j2(&r) + self.ml3.gravity_residual();
@@ -543,10 +647,11 @@ impl DfacTask for Ml3PropagationTask {
             let w_l_dot = v.cross(&a_dot).dot(&j) / v2 - 2.0 * w_l * v.dot(&a) / v2;
             Reference { r_o, w_l, w_l_dot }
         });
-        if bus.reference.is_none() {
-            bus.health |= health::REFERENCE_NOT_READY;
-        }
-        Ok(())
+        *word = if reference.is_none() {
+            health::REFERENCE_NOT_READY
+        } else {
+            0
+        };
     }
 }
 
@@ -557,14 +662,28 @@ pub struct Ml3CorrectionTask {
 }
 
 impl DfacTask for Ml3CorrectionTask {
+    /// Runs on the task's LET view: it reads only what [`Bus::sample`] put there and writes
+    /// only what [`Bus::publish`] takes.
     fn run(&mut self, frame: u64, view: &mut Bus) -> Result<(), Fault> {
-        match self.ml3.release(frame, view.fix) {
+        let input = CorrectionInput::of(view);
+        self.release(frame, &input, &mut view.ml3_correction)
+    }
+}
+
+impl Ml3CorrectionTask {
+    fn release(
+        &mut self,
+        frame: u64,
+        input: &CorrectionInput,
+        out: &mut CorrectionOutput,
+    ) -> Result<(), Fault> {
+        match self.ml3.release(frame, input.fix) {
             Ok(c) => {
-                view.correction = c;
+                out.correction = c;
                 Ok(())
             }
             Err(_) => {
-                view.correction = None;
+                out.correction = None;
                 Err(Fault(
                     "GPS fix older than the ML3 correction's ring of states",
                 ))
@@ -584,21 +703,39 @@ pub struct Ml1Task {
 
 impl DfacTask for Ml1Task {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            applied,
+            measurements,
+            d_linear,
+            d_angular,
+            ..
+        } = bus;
+        // Its own axis's element only.
+        let estimate = if self.angular {
+            &mut d_angular[self.c]
+        } else {
+            &mut d_linear[self.c]
+        };
+        self.step(applied, measurements, estimate);
+        Ok(())
+    }
+}
+
+impl Ml1Task {
+    fn step(&mut self, applied: &Option<Applied>, m: &Measurements, estimate: &mut f64) {
         let c = self.c;
-        if let Some(a) = &bus.applied {
+        if let Some(a) = applied {
             self.axis.update(if self.angular {
                 a.angular[c]
             } else {
                 a.linear[c]
             });
         }
-        let m = &bus.measurements;
-        if self.angular {
-            bus.d_angular[c] = self.axis.measure(m.grad_angular.map(|g| g[c]));
+        *estimate = if self.angular {
+            self.axis.measure(m.grad_angular.map(|g| g[c]))
         } else {
-            bus.d_linear[c] = self.axis.measure(m.grad_linear.map(|g| g[c]));
-        }
-        Ok(())
+            self.axis.measure(m.grad_linear.map(|g| g[c]))
+        };
     }
 }
 
@@ -620,8 +757,28 @@ impl Ml2Task {
 
 impl DfacTask for Ml2Task {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            applied,
+            reference,
+            measurements,
+            attitude,
+            ..
+        } = bus;
+        self.step(applied, reference, measurements, attitude);
+        Ok(())
+    }
+}
+
+impl Ml2Task {
+    fn step(
+        &mut self,
+        applied: &Option<Applied>,
+        reference: &Option<Reference>,
+        measurements: &Measurements,
+        attitude: &mut AttitudeEstimate,
+    ) {
         // Embedded-model update with what the previous frame applied, and its known inputs.
-        if let (Some(ml2), Some(a)) = (self.ml2.as_mut(), &bus.applied) {
+        if let (Some(ml2), Some(a)) = (self.ml2.as_mut(), applied) {
             for (c, axis) in ml2.iter_mut().enumerate() {
                 axis.update(a.attitude[c], a.kin[c]);
             }
@@ -630,8 +787,8 @@ impl DfacTask for Ml2Task {
             }
         }
         let mut est = AttitudeEstimate::default();
-        if let Some(rf) = bus.reference {
-            let y_q = bus.measurements.stu.map(|q| {
+        if let Some(rf) = *reference {
+            let y_q = measurements.stu.map(|q| {
                 let m: Matrix3<f64> = rf.r_o.transpose() * q.to_rotation_matrix().into_inner();
                 euler_zyx(&m)
             });
@@ -674,8 +831,7 @@ impl DfacTask for Ml2Task {
         est.acquiring = phase.is_some_and(|p| p != Phase::Fine);
         est.shadow = phase == Some(Phase::Shadow);
         est.fine = !est.acquiring;
-        bus.attitude = est;
-        Ok(())
+        *attitude = est;
     }
 }
 
@@ -688,9 +844,16 @@ pub struct AttitudeLawTask {
 
 impl DfacTask for AttitudeLawTask {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
-        let e = &bus.attitude;
+        let Bus { attitude, c_q, .. } = bus;
+        self.step(attitude, c_q);
+        Ok(())
+    }
+}
+
+impl AttitudeLawTask {
+    fn step(&self, e: &AttitudeEstimate, c_q: &mut [f64; 3]) {
         let k = if e.fine { self.fine } else { self.acquisition };
-        bus.c_q = if e.active {
+        *c_q = if e.active {
             // eq. 26 with the drift state of d_q (its white part w0 carries the raw
             // star-tracker noise, which would reach the MBW through C_q), and the known
             // inputs cancelled like the estimated disturbance.
@@ -698,7 +861,6 @@ impl DfacTask for AttitudeLawTask {
         } else {
             [0.0; 3]
         };
-        Ok(())
     }
 }
 
@@ -738,22 +900,35 @@ impl DragFreeTask {
 
 impl DfacTask for DragFreeTask {
     fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            d_linear,
+            ita,
+            health,
+            ..
+        } = bus;
+        self.step(d_linear, ita, &mut health.drag_free);
+        Ok(())
+    }
+}
+
+impl DragFreeTask {
+    fn step(&mut self, d_linear: &[f64; 3], ita: &mut ItaCommand, word: &mut u32) {
         let n = self.nominal;
-        let demand_t = -bus.d_linear[0] * n.mass / n.b_ita[0];
+        let demand_t = -d_linear[0] * n.mass / n.b_ita[0];
         let (u_t, saturated, slewed) = self.ita_command(demand_t);
+        *word = 0;
         if saturated {
-            bus.health |= health::ITA_SATURATED;
+            *word |= health::ITA_SATURATED;
             self.counters.ita_saturated += 1;
             if demand_t > n.ita_range[1] {
                 self.counters.ita_above_range += 1;
             }
         }
         if slewed {
-            bus.health |= health::ITA_SLEW_LIMITED;
+            *word |= health::ITA_SLEW_LIMITED;
             self.counters.ita_slew_limited += 1;
         }
-        bus.ita = ItaCommand { thrust: u_t };
-        Ok(())
+        *ita = ItaCommand { thrust: u_t };
     }
 }
 
@@ -768,6 +943,24 @@ pub struct AllocationTask {
     field: Option<([f64; 3], u32)>,
 }
 
+/// What the allocation reads.
+struct AllocationIn<'a> {
+    d_linear: &'a [f64; 3],
+    d_angular: &'a [f64; 3],
+    c_q: &'a [f64; 3],
+    ita: &'a ItaCommand,
+    attitude: &'a AttitudeEstimate,
+    measurements: &'a Measurements,
+}
+
+/// What the allocation writes.
+struct AllocationOut<'a> {
+    mta: &'a mut [f64; N_MTA],
+    mtq: &'a mut [f64; 3],
+    applied: &'a mut Option<Applied>,
+    health: &'a mut u32,
+}
+
 impl AllocationTask {
     /// As flown: the attitude law's demand (eq. 26, on ML2's estimates) fitted in the plane
     /// normal to the measured field, closest in angular acceleration
@@ -778,56 +971,55 @@ impl AllocationTask {
     /// weathercock torque of the aft centre of pressure is part of the plant the loop rides on,
     /// not an input it cancels at 10 Hz; along the field, where no dipole acts, it is what holds
     /// the attitude.
-    fn magnetic(&mut self, lim: TorquerLimits, bus: &mut Bus) {
+    fn magnetic(&mut self, lim: TorquerLimits, i: &AllocationIn<'_>, o: AllocationOut<'_>) {
         let n = self.nominal;
         let b_t = n.b_ita;
-        let (c_q, u_t) = (bus.c_q, bus.ita.thrust);
+        let (c_q, u_t) = (*i.c_q, i.ita.thrust);
         // The attitude law's demand, limited per axis: an error the field lets no dipole correct
         // at this instant would otherwise grow a demand that the fit spreads over the other
         // axes (along J B).
         let cmax = lim.max_accel;
         let tau =
             core::array::from_fn(|c| c_q[c].clamp(-cmax, cmax) * n.inertia[c] - b_t[3 + c] * u_t);
-        self.field = match (bus.measurements.field, self.field) {
+        self.field = match (i.measurements.field, self.field) {
             (Some(b), _) => Some((b, 0)),
             (None, Some((b, age))) if age < FIELD_HOLD_FRAMES => Some((b, age + 1)),
             _ => None,
         };
+        *o.health = 0;
         let cmd = match self.field {
             Some((b, _)) => crate::magnetic::command(&tau, &n.inertia, &b, &lim),
             None => {
-                bus.health |= health::MTQ_NO_FIELD;
+                *o.health |= health::MTQ_NO_FIELD;
                 self.counters.mtq_no_field += 1;
                 crate::magnetic::MagneticCommand::default()
             }
         };
         if cmd.scale < 1.0 {
-            bus.health |= health::MTQ_SATURATED;
+            *o.health |= health::MTQ_SATURATED;
             self.counters.mtq_saturated += 1;
         }
         let linear = core::array::from_fn(|c| b_t[c] * u_t / n.mass);
         let angular: [f64; 3] =
             core::array::from_fn(|c| (cmd.torque[c] + b_t[3 + c] * u_t) / n.inertia[c]);
-        bus.applied = Some(Applied {
+        *o.applied = Some(Applied {
             linear,
             angular,
             attitude: angular,
-            kin: bus.attitude.kin,
+            kin: i.attitude.kin,
         });
-        bus.mta = [0.0; N_MTA];
-        bus.mtq = cmd.dipole;
+        *o.mta = [0.0; N_MTA];
+        *o.mtq = cmd.dipole;
     }
-}
 
-impl DfacTask for AllocationTask {
-    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+    fn step(&mut self, i: &AllocationIn<'_>, o: AllocationOut<'_>) {
         if let Some(lim) = self.nominal.torquers {
-            self.magnetic(lim, bus);
-            return Ok(());
+            self.magnetic(lim, i, o);
+            return;
         }
         let n = self.nominal;
         let b_t = n.b_ita;
-        let (d_lin, d_ang, c_q, u_t) = (bus.d_linear, bus.d_angular, bus.c_q, bus.ita.thrust);
+        let (d_lin, d_ang, c_q, u_t) = (*i.d_linear, *i.d_angular, *i.c_q, i.ita.thrust);
         // Forces and torques with the nominal mass and inertia; the MTAs take the rest, less
         // the ITA's known coupling -B_t,yz u_t, -B_ta u_t.
         let demand = Demand::new(
@@ -838,12 +1030,13 @@ impl DfacTask for AllocationTask {
             (c_q[2] - d_ang[2]) * n.inertia[2] - b_t[5] * u_t,
         );
         let a: Allocation = self.alloc.allocate(&demand);
+        *o.health = 0;
         if a.force_scale < 1.0 {
-            bus.health |= health::MTA_FORCE_DROPPED;
+            *o.health |= health::MTA_FORCE_DROPPED;
             self.counters.mta_force_dropped += 1;
         }
         if a.torque_scale < 1.0 {
-            bus.health |= health::MTA_TORQUE_SCALED;
+            *o.health |= health::MTA_TORQUE_SCALED;
             self.counters.mta_torque_scaled += 1;
         }
         let u_m = SMatrix::<f64, N_MTA, 1>::from_column_slice(&a.thrust);
@@ -861,32 +1054,81 @@ impl DfacTask for AllocationTask {
         // The attitude chain is driven by the commanded attitude acceleration actually
         // delivered (what drag-free cancels, d_ang, is not attitude acceleration), plus the
         // known inputs ML2 used.
-        bus.applied = Some(Applied {
+        *o.applied = Some(Applied {
             linear,
             angular,
             attitude: core::array::from_fn(|c| angular[c] + d_ang[c]),
-            kin: bus.attitude.kin,
+            kin: i.attitude.kin,
         });
-        bus.mta = a.thrust;
+        *o.mta = a.thrust;
+    }
+}
+
+impl DfacTask for AllocationTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            measurements,
+            d_linear,
+            d_angular,
+            attitude,
+            c_q,
+            ita,
+            mta,
+            mtq,
+            applied,
+            health,
+            ..
+        } = bus;
+        let i = AllocationIn {
+            d_linear,
+            d_angular,
+            c_q,
+            ita,
+            attitude,
+            measurements,
+        };
+        let o = AllocationOut {
+            mta,
+            mtq,
+            applied,
+            health: &mut health.allocation,
+        };
+        self.step(&i, o);
         Ok(())
     }
 }
 
-/// The command output: the frame's command with its mode and health, and the safe-mode
-/// command beside it. A non-finite command (it cannot happen: defence) is a fault.
+/// The command output: the frame's command with its mode and health (the OR of the tasks'
+/// words), and the safe-mode command beside it. A non-finite command (it cannot happen:
+/// defence) is a fault.
 #[derive(Clone, Debug)]
 pub struct OutputTask {
     last_good: CommandFrame,
     counters: Counters,
 }
 
-impl DfacTask for OutputTask {
-    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
-        let s = &bus.sensors;
-        let mut health = bus.health;
-        let mode = if bus.attitude.acquiring {
+/// What the output task reads.
+struct OutputIn<'a> {
+    sensors: &'a SensorFrame,
+    health: &'a Health,
+    attitude: &'a AttitudeEstimate,
+    ita: &'a ItaCommand,
+    mta: &'a [f64; N_MTA],
+    mtq: &'a [f64; 3],
+}
+
+impl OutputTask {
+    fn step(
+        &mut self,
+        i: &OutputIn<'_>,
+        command: &mut CommandFrame,
+        safe: &mut CommandFrame,
+    ) -> Result<(), Fault> {
+        let s = i.sensors;
+        let mut health = i.health.merged();
+        let mode = if i.attitude.acquiring {
             health |= health::ACQUISITION;
-            if bus.attitude.shadow {
+            if i.attitude.shadow {
                 health |= health::FINE_SHADOW;
             }
             self.counters.acquisition = self.counters.acquisition.saturating_add(1);
@@ -897,11 +1139,11 @@ impl DfacTask for OutputTask {
         let cmd = CommandFrame {
             frame: s.frame,
             time: s.time,
-            ita_thrust: bus.ita.thrust,
-            mta_thrust: bus.mta,
+            ita_thrust: i.ita.thrust,
+            mta_thrust: *i.mta,
             mode,
             health,
-            mtq_dipole: bus.mtq,
+            mtq_dipole: *i.mtq,
         };
         let finite = cmd.ita_thrust.is_finite()
             && cmd.mta_thrust.iter().all(|x| x.is_finite())
@@ -909,13 +1151,38 @@ impl DfacTask for OutputTask {
         if finite {
             self.last_good = cmd;
         }
-        bus.safe = safe_command(&self.last_good, s.frame, s.time);
+        *safe = safe_command(&self.last_good, s.frame, s.time);
         if finite {
-            bus.command = cmd;
+            *command = cmd;
             Ok(())
         } else {
             Err(Fault("non-finite command"))
         }
+    }
+}
+
+impl DfacTask for OutputTask {
+    fn run(&mut self, _frame: u64, bus: &mut Bus) -> Result<(), Fault> {
+        let Bus {
+            sensors,
+            attitude,
+            ita,
+            mta,
+            mtq,
+            health,
+            command,
+            safe,
+            ..
+        } = bus;
+        let i = OutputIn {
+            sensors,
+            health,
+            attitude,
+            ita,
+            mta,
+            mtq,
+        };
+        self.step(&i, command, safe)
     }
 }
 
@@ -1226,4 +1493,511 @@ fn positive(name: &'static str, value: f64) -> Result<(), DfacError> {
 #[inline]
 fn finite3(v: &[f64; 3], max: f64) -> bool {
     v.iter().all(|x| x.is_finite() && x.abs() <= max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::EigenvalueSets;
+
+    const R: f64 = 6.63e6; // m: 255 km altitude
+    const V: f64 = 7.754e3; // m/s: circular speed there
+
+    /// The default scenario's fine-pointing sets and design values (the MTA design, or the
+    /// torquers as flown).
+    fn config(torquers: Option<TorquerLimits>) -> DfacConfig {
+        DfacConfig {
+            eigenvalues: EigenvalueSets {
+                ml1_linear: [0.0, 0.7, 0.75],
+                ml1_angular: [0.0, 0.985, 0.99],
+                ml2: [0.9995, 0.99945, 0.9994, 0.99935, 0.9993],
+                ml3: [0.97, 0.975, 0.98, 0.985],
+                attitude: [0.9994, 0.9992],
+            },
+            acquisition: None,
+            nominal: Nominal {
+                t: 0.1,
+                gps_period: 1.0,
+                gps_latency: 0.2,
+                mass: 1050.0,
+                inertia: [173.8, 2823.9, 2796.6],
+                b_ita: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                b_mta: crate::allocation::tests::two_rings(),
+                mta_max: 1.5e-3,
+                ita_range: [1e-3, 20e-3],
+                ita_slew: 2.5e-3,
+                ita_resolution: 12e-6,
+                torquers,
+            },
+        }
+    }
+
+    /// A sensor frame with every measurement valid and in range: a GPS fix sampled `lag`
+    /// frames ago on a circular equatorial orbit, the body on the J2000 axes.
+    fn sensors(frame: u64, lag: u64) -> SensorFrame {
+        let t = frame as f64 * 0.1;
+        let tag = (frame - lag) as f64 * 0.1;
+        let w = V / R;
+        let (s, c) = (libm::sin(w * tag), libm::cos(w * tag));
+        SensorFrame {
+            frame,
+            time: t,
+            valid: sensor_valid::GRAD_LINEAR
+                | sensor_valid::GRAD_ANGULAR
+                | sensor_valid::GPS
+                | sensor_valid::STU,
+            stu_unit: 0,
+            grad_linear: [-1e-5, 2e-7, -3e-7],
+            grad_angular: [1e-8, -2e-8, 3e-8],
+            gps_position: [R * c, R * s, 0.0],
+            gps_velocity: [-V * s, V * c, 0.0],
+            gps_time: tag,
+            stu_quaternion: [1.0, 0.0, 0.0, 0.0],
+            magnetometer: [0.0; 3],
+        }
+    }
+
+    /// A bus whose every task output holds a value no task writes, so that a write shows.
+    fn poisoned() -> Bus {
+        let cmd = CommandFrame {
+            frame: 77,
+            time: 7.7,
+            ita_thrust: 1.0,
+            mta_thrust: [1.0; N_MTA],
+            mode: 99,
+            health: u32::MAX,
+            mtq_dipole: [1.0; 3],
+        };
+        Bus {
+            sensors: SensorFrame::default(),
+            measurements: Measurements {
+                grad_linear: Some([1.0; 3]),
+                grad_angular: Some([1.0; 3]),
+                stu: None,
+                field: Some([1.0; 3]),
+            },
+            fix: None,
+            ml3_correction: CorrectionOutput::default(),
+            reference: Some(Reference {
+                r_o: Matrix3::identity(),
+                w_l: 1.0,
+                w_l_dot: 1.0,
+            }),
+            d_linear: [1.0; 3],
+            d_angular: [1.0; 3],
+            attitude: AttitudeEstimate {
+                active: true,
+                q: [1.0; 3],
+                ..AttitudeEstimate::default()
+            },
+            c_q: [1.0; 3],
+            ita: ItaCommand { thrust: 1.0 },
+            mta: [1.0; N_MTA],
+            mtq: [1.0; 3],
+            applied: Some(Applied {
+                linear: [1e-6; 3],
+                angular: [1e-9; 3],
+                attitude: [1e-9; 3],
+                kin: [0.0; 3],
+            }),
+            health: Health {
+                hygiene: u32::MAX,
+                ml3_propagation: u32::MAX,
+                drag_free: u32::MAX,
+                allocation: u32::MAX,
+            },
+            command: cmd,
+            safe: cmd,
+        }
+    }
+
+    /// The fields (and health words, and ML1 elements) that differ between `a` and `b`.
+    /// Destructured whole: a field added to the bus does not compile until it is listed.
+    fn changed(a: &Bus, b: &Bus) -> Vec<&'static str> {
+        let Bus {
+            sensors,
+            measurements,
+            fix,
+            ml3_correction,
+            reference,
+            d_linear,
+            d_angular,
+            attitude,
+            c_q,
+            ita,
+            mta,
+            mtq,
+            applied,
+            health,
+            command,
+            safe,
+        } = a;
+        let Health {
+            hygiene,
+            ml3_propagation,
+            drag_free,
+            allocation,
+        } = health;
+        let mut out = Vec::new();
+        let mut check = |name: &'static str, same: bool| {
+            if !same {
+                out.push(name);
+            }
+        };
+        check("sensors", *sensors == b.sensors);
+        check("measurements", *measurements == b.measurements);
+        check("fix", *fix == b.fix);
+        check("ml3_correction", *ml3_correction == b.ml3_correction);
+        check("reference", *reference == b.reference);
+        const LIN: [&str; 3] = ["d_linear[0]", "d_linear[1]", "d_linear[2]"];
+        const ANG: [&str; 3] = ["d_angular[0]", "d_angular[1]", "d_angular[2]"];
+        for c in 0..3 {
+            check(LIN[c], d_linear[c] == b.d_linear[c]);
+            check(ANG[c], d_angular[c] == b.d_angular[c]);
+        }
+        check("attitude", *attitude == b.attitude);
+        check("c_q", *c_q == b.c_q);
+        check("ita", *ita == b.ita);
+        check("mta", *mta == b.mta);
+        check("mtq", *mtq == b.mtq);
+        check("applied", *applied == b.applied);
+        check("health.hygiene", *hygiene == b.health.hygiene);
+        check(
+            "health.ml3_propagation",
+            *ml3_propagation == b.health.ml3_propagation,
+        );
+        check("health.drag_free", *drag_free == b.health.drag_free);
+        check("health.allocation", *allocation == b.health.allocation);
+        check("command", *command == b.command);
+        check("safe", *safe == b.safe);
+        out
+    }
+
+    /// What each task may write (its own outputs), in the schedule table's order.
+    const OWNED: [&[&str]; N_TASKS] = [
+        &["measurements", "fix", "health.hygiene"],
+        &["reference", "health.ml3_propagation"],
+        &["d_linear[0]"],
+        &["d_linear[1]"],
+        &["d_linear[2]"],
+        &["d_angular[0]"],
+        &["d_angular[1]"],
+        &["d_angular[2]"],
+        &["attitude"],
+        &["c_q"],
+        &["ita", "health.drag_free"],
+        &["mta", "mtq", "applied", "health.allocation"],
+        &["command", "safe"],
+        &["ml3_correction"],
+    ];
+    const ALLOCATION: usize = 11;
+
+    /// Runs the 10 Hz chain on `bus` for `frame`, checking that each task wrote only its own
+    /// outputs; gives back what each one changed, in the table's order.
+    fn chain(tasks: &mut DfacTasks, frame: u64, bus: &mut Bus) -> Vec<Vec<&'static str>> {
+        let (chain, _) = tasks.table();
+        let mut writes = Vec::new();
+        for (i, (decl, task)) in chain.into_iter().enumerate() {
+            let before = *bus;
+            task.run(frame, bus).unwrap();
+            let w = changed(&before, bus);
+            for f in &w {
+                assert!(
+                    OWNED[i].contains(f),
+                    "{} wrote {f}, not one of its outputs {:?}",
+                    decl.name,
+                    OWNED[i]
+                );
+            }
+            writes.push(w);
+        }
+        writes
+    }
+
+    #[test]
+    fn a_frame_through_the_set_has_each_output_written_by_its_task_only() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        assert_eq!(tasks.schedule()[ALLOCATION].name, names::ALLOCATION);
+        let mut bus = poisoned();
+        bus.sensors = sensors(0, 0);
+        let writes = chain(&mut tasks, 0, &mut bus);
+        // Every output is overwritten in the frame (the MTA design leaves the torquers alone,
+        // and the fix is a latch the hygiene writes when a GPS fix is accepted, as here).
+        for (i, w) in writes.iter().enumerate() {
+            let must: Vec<&str> = OWNED[i].iter().copied().filter(|f| *f != "mtq").collect();
+            assert_eq!(w, &must, "task {i}");
+        }
+        let s = bus.sensors;
+        // Hygiene: all accepted, unchanged; its word clear.
+        assert_eq!(
+            bus.measurements,
+            Measurements {
+                grad_linear: Some(s.grad_linear),
+                grad_angular: Some(s.grad_angular),
+                stu: Some(UnitQuaternion::identity()),
+                field: None,
+            }
+        );
+        assert_eq!(
+            bus.fix,
+            Some(Fix {
+                arrived: 0,
+                tag: 0,
+                pv: Pv {
+                    r: Vector3::from(s.gps_position),
+                    v: Vector3::from(s.gps_velocity),
+                },
+            })
+        );
+        assert_eq!(bus.health.hygiene, 0);
+        // No correction yet: no reference, ML2 and the attitude law idle.
+        assert_eq!(bus.reference, None);
+        assert_eq!(bus.health.ml3_propagation, health::REFERENCE_NOT_READY);
+        assert_eq!(
+            bus.attitude,
+            AttitudeEstimate {
+                fine: true,
+                ..AttitudeEstimate::default()
+            }
+        );
+        assert_eq!(bus.c_q, [0.0; 3]);
+        // The ITA on its range and resolution grid, the MTAs within their limits.
+        let u = bus.ita.thrust;
+        assert!((1e-3..=20e-3).contains(&u), "{u}");
+        // A whole number of 12 uN steps, to the round-off of q * r (a few ulp of q ~ 1e3).
+        let q = u / 12e-6;
+        assert!((q - libm::round(q)).abs() < 1e-9, "{q}");
+        assert!(bus.mta.iter().all(|x| (0.0..=1.5e-3).contains(x)));
+        // The command: the tasks' outputs, the OR of the words, the frame's number and time.
+        let c = bus.command;
+        assert_eq!(
+            c,
+            CommandFrame {
+                frame: 0,
+                time: 0.0,
+                ita_thrust: u,
+                mta_thrust: bus.mta,
+                mode: mode::DFAC,
+                health: bus.health.merged(),
+                mtq_dipole: bus.mtq,
+            }
+        );
+        assert!(c.health & health::REFERENCE_NOT_READY != 0);
+        assert_eq!(bus.safe, safe_command(&c, 0, 0.0));
+    }
+
+    #[test]
+    fn as_flown_the_allocation_writes_the_torquers_and_zero_mtas() {
+        let lim = TorquerLimits {
+            max_dipole: 400.0,
+            resolution: 0.2,
+            max_accel: 1e-6,
+        };
+        let mut tasks = DfacTasks::new(&config(Some(lim))).unwrap();
+        let mut bus = poisoned();
+        bus.sensors = sensors(0, 0);
+        bus.sensors.valid |= sensor_valid::MAGNETOMETER;
+        bus.sensors.magnetometer = [2.1e-5, -1.3e-5, 3.4e-5];
+        let writes = chain(&mut tasks, 0, &mut bus);
+        assert_eq!(writes[ALLOCATION], OWNED[ALLOCATION]);
+        assert_eq!(bus.mta, [0.0; N_MTA]);
+        // The attitude law is idle (no reference): no torque asked, no dipole, no flag.
+        assert_eq!(bus.mtq, [0.0; 3]);
+        assert_eq!(bus.health.allocation, 0);
+        assert_eq!(bus.command.mtq_dipole, bus.mtq);
+    }
+
+    #[test]
+    fn the_output_publishes_the_or_of_the_task_words_with_its_mode_flags() {
+        let words = Health {
+            hygiene: health::STU_MISSING | health::GPS_REJECTED,
+            ml3_propagation: health::REFERENCE_NOT_READY,
+            drag_free: health::ITA_SATURATED,
+            allocation: health::MTA_FORCE_DROPPED,
+        };
+        let or = health::STU_MISSING
+            | health::GPS_REJECTED
+            | health::REFERENCE_NOT_READY
+            | health::ITA_SATURATED
+            | health::MTA_FORCE_DROPPED;
+        assert_eq!(words.merged(), or);
+        // Each word on its own reaches the command (no word is dropped by the merge).
+        for w in [
+            Health {
+                hygiene: 1,
+                ..Health::default()
+            },
+            Health {
+                ml3_propagation: 2,
+                ..Health::default()
+            },
+            Health {
+                drag_free: 4,
+                ..Health::default()
+            },
+            Health {
+                allocation: 8,
+                ..Health::default()
+            },
+        ] {
+            assert_ne!(w.merged(), 0, "{w:?}");
+        }
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        for (acquiring, shadow, mode, extra) in [
+            (false, false, mode::DFAC, 0),
+            (true, false, mode::ACQUISITION, health::ACQUISITION),
+            (
+                true,
+                true,
+                mode::ACQUISITION,
+                health::ACQUISITION | health::FINE_SHADOW,
+            ),
+        ] {
+            let mut bus = Bus {
+                health: words,
+                attitude: AttitudeEstimate {
+                    acquiring,
+                    shadow,
+                    ..AttitudeEstimate::default()
+                },
+                ..Bus::default()
+            };
+            let before = bus;
+            tasks.output.run(0, &mut bus).unwrap();
+            assert_eq!(bus.command.health, or | extra);
+            assert_eq!(bus.command.mode, mode);
+            // The output reads the words, it does not clear them.
+            assert_eq!(changed(&before, &bus), ["command", "safe"]);
+        }
+    }
+
+    #[test]
+    fn each_task_overwrites_its_own_health_word_every_frame() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        // Frame 0: no star tracker, a linear measurement out of range (1 m/s^2), no
+        // correction yet.
+        let mut s = sensors(0, 0);
+        s.valid &= !sensor_valid::STU;
+        s.grad_linear[1] = 1.0;
+        let mut bus = Bus {
+            sensors: s,
+            ..Bus::default()
+        };
+        chain(&mut tasks, 0, &mut bus);
+        assert_eq!(
+            bus.health.hygiene,
+            health::STU_MISSING | health::GRAD_LINEAR_REJECTED
+        );
+        assert_eq!(bus.health.ml3_propagation, health::REFERENCE_NOT_READY);
+        // No drag measured yet: the ITA demand is below its range.
+        assert!(bus.health.drag_free & health::ITA_SATURATED != 0);
+        assert_eq!(
+            bus.health.drag_free & !(health::ITA_SATURATED | health::ITA_SLEW_LIMITED),
+            0
+        );
+        assert_eq!(
+            bus.health.allocation & !(health::MTA_FORCE_DROPPED | health::MTA_TORQUE_SCALED),
+            0
+        );
+        assert_eq!(bus.command.health, bus.health.merged());
+        // Frame 1, every measurement good: the hygiene's word is clear again (overwritten, not
+        // accumulated), the others keep only what is still true.
+        bus.sensors = sensors(1, 1);
+        chain(&mut tasks, 1, &mut bus);
+        assert_eq!(bus.health.hygiene, 0);
+        assert_eq!(bus.health.ml3_propagation, health::REFERENCE_NOT_READY);
+        assert_eq!(bus.command.health, bus.health.merged());
+        assert_eq!(
+            bus.command.health & (health::STU_MISSING | health::GRAD_LINEAR_REJECTED),
+            0
+        );
+    }
+
+    #[test]
+    fn the_let_view_samples_the_fix_and_publishes_the_correction_only() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        let mut bus = poisoned();
+        bus.sensors = sensors(0, 0);
+        chain(&mut tasks, 0, &mut bus);
+        assert!(bus.fix.is_some());
+        // Sample: the view gets the fix and nothing else.
+        let mut view = Bus::default();
+        Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+        assert_eq!(
+            view,
+            Bus {
+                fix: bus.fix,
+                ..Bus::default()
+            }
+        );
+        assert_eq!(CorrectionInput::of(&view), CorrectionInput::of(&bus));
+        // The name is not what routes the copy: the types are.
+        let mut other = Bus::default();
+        Bus::sample("", &mut other, &bus);
+        assert_eq!(other, view);
+        // The release on the view writes its output and nothing else: the first fix starts
+        // the ring, the correction is for the deadline (release + period).
+        let (_, (decl, corr)) = tasks.table();
+        let release = u64::from(decl.offset);
+        let before = view;
+        corr.run(release, &mut view).unwrap();
+        assert_eq!(changed(&before, &view), ["ml3_correction"]);
+        let c = view.ml3_correction.correction.unwrap();
+        assert_eq!(c.frame, release + u64::from(decl.period));
+        // Publish: the bus gets the correction and nothing else of the view (whose other
+        // fields are poisoned here to show it).
+        let mut view = Bus {
+            ml3_correction: view.ml3_correction,
+            ..poisoned()
+        };
+        view.fix = None;
+        let before = bus;
+        Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+        assert_eq!(
+            bus,
+            Bus {
+                ml3_correction: view.ml3_correction,
+                ..before
+            }
+        );
+    }
+
+    #[test]
+    fn frames_through_the_set_and_its_let_boundary_reach_the_reference_at_the_deadline() {
+        let mut tasks = DfacTasks::new(&config(None)).unwrap();
+        let (mut bus, mut view) = (Bus::default(), Bus::default());
+        let (period, offset) = correction_release(&tasks.nominal);
+        assert_eq!((period, offset), (10, 3)); // 1 s GPS period, 0.2 s latency, at 10 Hz
+        for k in 0..30u64 {
+            let released = k % u64::from(period) == u64::from(offset);
+            if released {
+                Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+                Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+            }
+            // A fix every second, delivered 2 frames after it was sampled.
+            bus.sensors = sensors(k, 2.min(k));
+            if k % 10 != 2 {
+                bus.sensors.valid &= !sensor_valid::GPS;
+            }
+            chain(&mut tasks, k, &mut bus);
+            if released {
+                let (_, (_, corr)) = tasks.table();
+                corr.run(k, &mut view).unwrap();
+            }
+            // The first correction (released at frame 3 with the fix of frame 2) becomes
+            // visible at its deadline, frame 13, and the propagation adopts it there.
+            let ready = k >= 13;
+            assert_eq!(bus.reference.is_some(), ready, "frame {k}");
+            assert_eq!(
+                bus.command.health & health::REFERENCE_NOT_READY == 0,
+                ready,
+                "frame {k}"
+            );
+            assert_eq!(bus.command.health, bus.health.merged(), "frame {k}");
+            assert_eq!(bus.command.mode, mode::DFAC);
+        }
+        // With a reference and a star-tracker attitude, ML2 runs and the attitude law acts.
+        assert!(bus.attitude.active);
+        assert!(bus.c_q.iter().any(|x| *x != 0.0));
+    }
 }
