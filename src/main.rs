@@ -53,7 +53,7 @@ struct ScenarioArgs {
     /// Attitude actuators: mta-design (the paper's MTAs, judged against TABLE 1) or as-flown
     /// (magnetic torquers, judged against the as-flown table); overrides run.mode.
     #[arg(long, value_name = "MODE")]
-    mode: Option<dfac::scenario::Mode>,
+    mode: Option<dfac::scenario::Spacecraft>,
     /// Thermospheric wind model: off, hwm93 or hwm14 (hwm14 needs
     /// plant.wind.hwm14_data_dir); overrides plant.wind.model. `--wind off` shows the wind's
     /// share of a run.
@@ -834,18 +834,21 @@ fn simulate(
         progress: !quiet,
     };
     let (outcome, mode) = match mode {
-        Mode::Open => (runner::open_loop(scn, &opts).map_err(fail(3))?, "open_loop"),
+        Mode::Open => (
+            runner::open_loop(scn, &opts).map_err(fail(3))?,
+            dfac::report::RunKind::OpenLoop,
+        ),
         Mode::Closed => (
             runner::closed_loop(scn, &opts).map_err(fail(3))?,
-            "closed_loop",
+            dfac::report::RunKind::ClosedLoop,
         ),
         Mode::Remote(run_id, w) => (
             runner::pil_plant(scn, &opts, &run_id, w).map_err(fail(4))?,
-            "pil_lockstep",
+            dfac::report::RunKind::PilLockstep,
         ),
         Mode::WallClock(run_id, wc) => (
             dfac::pil::plant(scn, &opts, &run_id, &wc).map_err(fail(4))?,
-            "pil_wall_clock",
+            dfac::report::RunKind::PilWallClock,
         ),
     };
     let summary = dfac::report::write(scn, &outcome, &out_dir, mode).map_err(fail(3))?;
@@ -897,7 +900,7 @@ fn simulate(
             l.end_to_end.max_ns as f64 / 1e6
         );
     }
-    let closed = mode != "open_loop";
+    let closed = mode.closed();
     say_raw!("{}", summary.envelope.terminal(summary.solar));
     if closed {
         say_raw!("{}", dfac::report::terminal_table(&summary));

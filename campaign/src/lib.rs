@@ -44,6 +44,7 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
+use dfac::report::RunKind;
 use dfac::results;
 use dfac::runner::{self, RunOptions};
 pub use rows::{Metrics, Row, Status};
@@ -658,7 +659,7 @@ fn simulate(
         progress: false,
     };
     let outcome = runner::closed_loop(&case.scenario, &opts)?;
-    let summary = dfac::report::summarise(&case.scenario, &outcome, "closed_loop")?;
+    let summary = dfac::report::summarise(&case.scenario, &outcome, RunKind::ClosedLoop)?;
     Ok((outcome, summary))
 }
 
@@ -744,7 +745,7 @@ impl Shared<'_> {
                 if worst || kept_failing {
                     self.keep_folder(i, |tmp| {
                         results::write(&tmp.join("scenario.toml"), case.scenario.to_toml())?;
-                        dfac::report::write(&case.scenario, &outcome, tmp, "closed_loop")?;
+                        dfac::report::write(&case.scenario, &outcome, tmp, RunKind::ClosedLoop)?;
                         Ok(())
                     })?;
                 }
@@ -903,7 +904,7 @@ fn rerun(
     };
     let outcome = runner::closed_loop(&case.scenario, &opts).map_err(kept)?;
     let summary =
-        dfac::report::write(&case.scenario, &outcome, &dir, "closed_loop").map_err(kept)?;
+        dfac::report::write(&case.scenario, &outcome, &dir, RunKind::ClosedLoop).map_err(kept)?;
     // A stop before the results are complete leaves them incomplete (as `dfac run`).
     if let Err(i) = dfac_ipc::process::check() {
         return Err(kept(anyhow::Error::new(i).context("writing the report")));

@@ -11,7 +11,7 @@ use anyhow::Context;
 
 pub use dfac_report::{
     acquisition, envelope, lowpass, markdown, psd, svg, table1, terminal_table, DragStats,
-    F0RmsUsed, WelchUsed,
+    F0RmsUsed, RunKind, WelchUsed,
 };
 
 use crate::link::PlantLink;
@@ -57,7 +57,7 @@ fn inputs<'a>(
 
 /// Analyse a run without writing any file: the summary alone (for a campaign's runs whose
 /// folders are not kept). The figures are rendered and dropped.
-pub fn summarise(scn: &Scenario, run: &RunOutcome, mode: &'static str) -> anyhow::Result<Summary> {
+pub fn summarise(scn: &Scenario, run: &RunOutcome, mode: RunKind) -> anyhow::Result<Summary> {
     let (setup, input) = inputs(scn, run);
     // No folder: nothing is rendered or written, and no telemetry.csv is found in it.
     let nowhere = Path::new("/nonexistent/dfac-summary-only");
@@ -69,7 +69,7 @@ pub fn write(
     scn: &Scenario,
     run: &RunOutcome,
     out: &Path,
-    mode: &'static str,
+    mode: RunKind,
 ) -> anyhow::Result<Summary> {
     let (setup, input) = inputs(scn, run);
     let summary = dfac_report::analyse(&setup, &input, out, mode, Some(write_file))?;

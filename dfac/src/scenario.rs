@@ -117,13 +117,14 @@ pub struct RunConfig {
     /// Seed of every random stream.
     pub seed: u64,
     /// Attitude actuators: the paper's MTA design or the magnetic torquers as flown.
-    pub mode: Mode,
+    pub mode: Spacecraft,
 }
 
-/// `run.mode`: which spacecraft flies, and which requirements table judges it.
+/// `run.mode`: which spacecraft flies, and which requirements table judges it (named for what
+/// it selects; the TOML key and `--mode` keep their names).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
-pub enum Mode {
+pub enum Spacecraft {
     /// The paper's design: ITA along track, eight MTAs for lateral force and torque, judged
     /// against TABLE 1.
     #[default]
@@ -133,28 +134,28 @@ pub enum Mode {
     AsFlown,
 }
 
-impl Mode {
+impl Spacecraft {
     /// The plant's attitude actuators for this mode.
     pub fn actuators(self) -> dfac_sim::config::AttitudeActuators {
         match self {
-            Mode::MtaDesign => dfac_sim::config::AttitudeActuators::Mta,
-            Mode::AsFlown => dfac_sim::config::AttitudeActuators::Torquers,
+            Spacecraft::MtaDesign => dfac_sim::config::AttitudeActuators::Mta,
+            Spacecraft::AsFlown => dfac_sim::config::AttitudeActuators::Torquers,
         }
     }
 
     /// The requirements table a run of this mode is judged against.
     pub fn requirements(self) -> dfac_report::table1::Requirements {
         match self {
-            Mode::MtaDesign => dfac_report::table1::Requirements::Table1,
-            Mode::AsFlown => dfac_report::table1::Requirements::AsFlown,
+            Spacecraft::MtaDesign => dfac_report::table1::Requirements::Table1,
+            Spacecraft::AsFlown => dfac_report::table1::Requirements::AsFlown,
         }
     }
 
     /// The name used in scenario files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
-            Mode::MtaDesign => "mta-design",
-            Mode::AsFlown => "as-flown",
+            Spacecraft::MtaDesign => "mta-design",
+            Spacecraft::AsFlown => "as-flown",
         }
     }
 }
@@ -212,7 +213,7 @@ pub struct Overrides {
     /// `--solar`.
     pub solar: Option<SolarPreset>,
     /// `--mode`.
-    pub mode: Option<Mode>,
+    pub mode: Option<Spacecraft>,
     /// `--wind`.
     pub wind: Option<dfac_sim::config::WindModelName>,
     /// `--aero`.
@@ -525,7 +526,7 @@ impl Scenario {
                 ],
                 ita_slew: p.ita.slew_mn_s * 1e-3,
                 ita_resolution: p.ita.resolution_un * 1e-6,
-                torquers: (self.run.mode == Mode::AsFlown).then_some(
+                torquers: (self.run.mode == Spacecraft::AsFlown).then_some(
                     dfac_tasks::magnetic::TorquerLimits {
                         max_dipole: p.torquers.max_dipole_am2,
                         resolution: p.torquers.resolution_am2,
@@ -576,7 +577,7 @@ mod tests {
         // The file's own values given again change nothing, so they add nothing.
         let same = Overrides {
             solar: Some(SolarPreset::Mean),
-            mode: Some(Mode::MtaDesign),
+            mode: Some(Spacecraft::MtaDesign),
             wind: Some(dfac_sim::config::WindModelName::Hwm93),
             aero: Some(dfac_sim::config::AeroModelName::Panels),
             duration_s: Some(60.0),
@@ -585,7 +586,7 @@ mod tests {
         assert_eq!(name(same), plain);
         let all = Overrides {
             solar: Some(SolarPreset::Extreme),
-            mode: Some(Mode::AsFlown),
+            mode: Some(Spacecraft::AsFlown),
             wind: Some(dfac_sim::config::WindModelName::Off),
             aero: Some(dfac_sim::config::AeroModelName::Box),
             ..Overrides::default()

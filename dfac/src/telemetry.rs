@@ -44,9 +44,9 @@ pub struct Hashes {
 
 impl Hashes {
     /// Hashes for a run of `mode`.
-    pub fn for_mode(mode: crate::scenario::Mode) -> Self {
+    pub fn for_mode(mode: crate::scenario::Spacecraft) -> Self {
         Self {
-            torquers: mode == crate::scenario::Mode::AsFlown,
+            torquers: mode == crate::scenario::Spacecraft::AsFlown,
             ..Self::default()
         }
     }

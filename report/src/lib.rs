@@ -196,13 +196,52 @@ impl AirStats {
     }
 }
 
+/// What kind of run is analysed: whether a loop was closed (the verdict and the start-up
+/// statistics depend on it) and where its controller ran. Written as `summary.json`'s `mode`,
+/// in `report.md` and on the terminal by [`RunKind::name`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunKind {
+    /// ITA held at the orbit-mean drag, MTAs idle: TABLE 1 informative only.
+    OpenLoop,
+    /// The DFAC in this process, in lockstep.
+    ClosedLoop,
+    /// The DFAC in a PIL controller process, in lockstep.
+    PilLockstep,
+    /// The DFAC in a PIL controller process, each side on its own wall clock.
+    PilWallClock,
+}
+
+impl RunKind {
+    /// The name in `summary.json`, `report.md` and on the terminal.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::OpenLoop => "open_loop",
+            Self::ClosedLoop => "closed_loop",
+            Self::PilLockstep => "pil_lockstep",
+            Self::PilWallClock => "pil_wall_clock",
+        }
+    }
+
+    /// A controller closed the loop: the run has a verdict.
+    pub fn closed(self) -> bool {
+        self != Self::OpenLoop
+    }
+}
+
+impl std::fmt::Display for RunKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// `summary.json`. `L` is the plant's view of a PIL link (a type of the caller's).
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary<L> {
     /// Tool and version.
     pub tool: String,
-    /// `open_loop` or `closed_loop`.
-    pub mode: &'static str,
+    /// The kind of run.
+    pub mode: RunKind,
     /// The requirements table the cells were judged against.
     pub requirements: Requirements,
     /// Scenario name.
@@ -368,7 +407,7 @@ pub fn analyse<L: Clone + Serialize>(
     scn: &Setup<'_>,
     run: &Run<'_, L>,
     out: &Path,
-    mode: &'static str,
+    mode: RunKind,
     write: Option<WriteFile>,
 ) -> anyhow::Result<Summary<L>> {
     // A run shorter than twice the transient keeps its second half.
@@ -586,7 +625,7 @@ pub fn analyse<L: Clone + Serialize>(
         dfac_counters: run.counters,
         envelope: envelope::Envelope::new(scn.plant, run.columns, run.counters, run.frames)
             .context("evaluating the ITA envelope")?,
-        acquisition: (mode != "open_loop").then(|| start_up(scn, run)),
+        acquisition: mode.closed().then(|| start_up(scn, run)),
         pil_link: run.link.cloned(),
         files: figs.files,
     };
@@ -799,7 +838,7 @@ pub fn markdown<L>(s: &Summary<L>) -> String {
         r.df_hz,
         r.bins
     );
-    if s.mode == "open_loop" {
+    if !s.mode.closed() {
         let _ = writeln!(m, "Open loop: TABLE 1 is shown for information; no loop is closed, so it is not expected to pass.\n");
     } else {
         let _ = writeln!(

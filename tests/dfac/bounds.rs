@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use dfac::runner::{closed_loop, RunOptions};
-use dfac::scenario::{Mode, Overrides, Scenario};
+use dfac::scenario::{Overrides, Scenario, Spacecraft};
 
 /// Simulated time of each run at a bound, s: the acquisition's fast loops and the first
 /// handover decisions (the most violent part of a run) and ten times the 59 s after which the
@@ -182,7 +182,7 @@ fn with(base: &toml::Table, sets: &[(&Key, f64)]) -> Option<String> {
     Some(toml::to_string(&t).unwrap())
 }
 
-fn load(text: &str, mode: Option<Mode>) -> Option<Scenario> {
+fn load(text: &str, mode: Option<Spacecraft>) -> Option<Scenario> {
     Scenario::load(
         Some((text, "bounds")),
         &Overrides {
@@ -247,7 +247,7 @@ fn ends(base: &toml::Table, key: &Key) -> [f64; 2] {
 
 /// What one run at a bound gave, as a failure message (None: finite to the end, or ended at
 /// the re-entry floor, or refused).
-fn fly(text: &str, mode: Mode, what: &str) -> Option<String> {
+fn fly(text: &str, mode: Spacecraft, what: &str) -> Option<String> {
     let scn = load(text, Some(mode))?;
     let dir = std::env::temp_dir().join(format!(
         "dfac-bounds-{}-{}",
@@ -423,7 +423,7 @@ fn every_accepted_numeric_key_runs_finite_at_both_ends_or_is_refused() {
                 let Some((what, text)) = cases.get(i) else {
                     break;
                 };
-                for mode in [Mode::MtaDesign, Mode::AsFlown] {
+                for mode in [Spacecraft::MtaDesign, Spacecraft::AsFlown] {
                     if let Some(f) = fly(text, mode, what) {
                         failures.lock().unwrap().push(f);
                     }

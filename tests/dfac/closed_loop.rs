@@ -39,7 +39,7 @@ pub(super) fn run_scenario(
         progress: false,
     };
     let out = closed_loop(&scn, &opts).unwrap();
-    let s = dfac::report::write(&scn, &out, &dir, "closed_loop").unwrap();
+    let s = dfac::report::write(&scn, &out, &dir, dfac::report::RunKind::ClosedLoop).unwrap();
     std::fs::remove_dir_all(dir).ok();
     (out, s)
 }

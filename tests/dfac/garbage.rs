@@ -56,7 +56,7 @@ proptest! {
         frames in prop::collection::vec(frame(), 1..40),
         as_flown in any::<bool>(),
     ) {
-        let mode = as_flown.then_some(dfac::scenario::Mode::AsFlown);
+        let mode = as_flown.then_some(dfac::scenario::Spacecraft::AsFlown);
         let scn = Scenario::load(None, &dfac::scenario::Overrides { mode, ..Default::default() }).unwrap();
         let cfg = scn.dfac_config().unwrap();
         let n = cfg.nominal;

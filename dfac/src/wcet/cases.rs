@@ -47,7 +47,7 @@ use dfac_tasks::dfac::{
 use dfac_tasks::ml3::{Fix, Pv};
 use dfac_tasks::{Bus, DfacTask, DfacTasks};
 
-use crate::scenario::{Mode, Overrides, Scenario};
+use crate::scenario::{Overrides, Scenario, Spacecraft};
 
 /// First frame of the nominal window: 3000 s, fine pointing (the handover is at 2400 s after
 /// ML2's start).
@@ -258,7 +258,7 @@ pub fn record(n: usize) -> anyhow::Result<(Vec<SensorFrame>, Vec<dfac_ipc::Comma
 }
 
 /// The DFAC configuration of a mode.
-pub fn config(mode: Mode) -> anyhow::Result<dfac_tasks::DfacConfig> {
+pub fn config(mode: Spacecraft) -> anyhow::Result<dfac_tasks::DfacConfig> {
     let scn = Scenario::load(
         None,
         &Overrides {
@@ -281,7 +281,7 @@ pub fn cases(frames: &[SensorFrame], search: usize) -> anyhow::Result<Vec<Case>>
             frames.len()
         ));
     }
-    let cfg = config(Mode::MtaDesign)?;
+    let cfg = config(Spacecraft::MtaDesign)?;
     let mut tasks = DfacTasks::new(&cfg).map_err(|e| anyhow!("building the DFAC: {e}"))?;
     let decl = tasks.schedule();
     let corr = decl[13];
@@ -702,7 +702,7 @@ pub fn cases(frames: &[SensorFrame], search: usize) -> anyhow::Result<Vec<Case>>
     }
 
     // As flown: hygiene with the magnetometer, the torquer law at saturation.
-    let af = config(Mode::AsFlown)?;
+    let af = config(Spacecraft::AsFlown)?;
     let af_tasks = DfacTasks::new(&af).map_err(|e| anyhow!("building the as-flown DFAC: {e}"))?;
     let hs = OneTask::of(&af_tasks, 0);
     let mut b = hb;
