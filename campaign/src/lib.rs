@@ -50,20 +50,8 @@ use dfac::runner::{self, RunOptions};
 pub use rows::{Metrics, Row, Status};
 pub use spec::{Campaign, CampaignError, Case, Meta};
 
-/// A failure with the exit code it maps to (`dfac::exit`).
-#[derive(Debug)]
-pub struct Failure {
-    /// Exit code.
-    pub code: u8,
-    /// What went wrong.
-    pub error: anyhow::Error,
-}
-
-impl Failure {
-    fn new(code: u8, error: anyhow::Error) -> Self {
-        Self { code, error }
-    }
-}
+/// A failure with the exit code it maps to: the one the binary maps for every command.
+pub use dfac::exit::Failure;
 
 /// Bad input (exit 2) whatever the causes in its chain (a campaign file that is a folder
 /// fails with an I/O error, which alone would be a run-time failure).

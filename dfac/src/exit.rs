@@ -35,6 +35,33 @@ pub const REENTRY: u8 = 5;
 #[error("{0}")]
 pub struct BadInput(pub String);
 
+/// An error with the exit code of its call site, used when no cause in its chain has a kind
+/// of its own ([`code`]); the binary maps it to the process's exit status ([`on_exit`]).
+#[derive(Debug)]
+pub struct Failure {
+    /// Exit code.
+    pub code: u8,
+    /// What went wrong.
+    pub error: anyhow::Error,
+}
+
+impl Failure {
+    /// `error`, exiting with `code`.
+    pub fn new(code: u8, error: anyhow::Error) -> Self {
+        Self { code, error }
+    }
+
+    /// Bad input (exit 2) with this message.
+    pub fn input(message: impl std::fmt::Display) -> Self {
+        Self::new(INPUT, anyhow::anyhow!("{message}"))
+    }
+
+    /// A run-time failure (exit 3).
+    pub fn runtime(error: anyhow::Error) -> Self {
+        Self::new(RUNTIME, error)
+    }
+}
+
 /// What one cause in a chain says about the exit code, if anything.
 fn classify(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
     if e.is::<std::io::Error>() {

@@ -222,6 +222,45 @@ fn bad_arguments_are_exit_2_naming_the_argument() {
             ],
             "--start-delay-ms",
         ),
+        // One range for every --period-ms (dfac::cli::period), named with the value given.
+        (
+            vec!["timing", "--frames", "10", "--period-ms", "20000"],
+            "--period-ms 20000: must be in [0.01, 10000] ms",
+        ),
+        (
+            vec![
+                "pil",
+                "--wall-clock",
+                "--duration",
+                "10",
+                "--period-ms",
+                "0.001",
+            ],
+            "--period-ms 0.001: must be in [0.01, 10000] ms",
+        ),
+        (
+            vec![
+                "plant",
+                "--run-id",
+                "r",
+                "--epoch-ns",
+                "1",
+                "--period-ms",
+                "nan",
+            ],
+            "--period-ms NaN: must be in [0.01, 10000] ms",
+        ),
+        (
+            vec![
+                "pil",
+                "--wall-clock",
+                "--period-ms",
+                "2",
+                "--offset-ms",
+                "2",
+            ],
+            "--offset-ms 2: must be >= 0 and below the period (2 ms)",
+        ),
     ] {
         let t = std::time::Instant::now();
         let o = dfac(&args);

@@ -50,7 +50,8 @@
 
 //!
 //! The policies are pure state machines in [`policy`] (no clock, link or model), with a table
-//! test per rule above; [`plant`](fn@plant) and [`controller`] do the I/O around them.
+//! test per rule above; [`plant`](fn@plant) and [`controller`] do the I/O around them. So is
+//! the parent's supervision of the two processes, in [`supervisor`].
 
 use std::time::Duration;
 
@@ -62,6 +63,7 @@ pub use crate::link::{link_section, LinkCounters, PlantLink, WallClock};
 mod controller;
 mod plant;
 pub mod policy;
+pub mod supervisor;
 
 pub use controller::{
     controller, controller_section, lockstep_controller, ControllerLink, ControllerOutcome,

@@ -54,7 +54,7 @@ pub struct TimingArgs {
     /// Frames (releases) to run.
     #[arg(long, value_name = "N", default_value_t = 600)]
     pub frames: u64,
-    /// Base frame period, ms (100 is the flight frame; 1 for jitter studies).
+    /// Base frame period, ms (100 is the flight frame; 1 for jitter studies); 0.01 to 10000.
     #[arg(long, value_name = "MS", default_value_t = 100.0)]
     pub period_ms: f64,
     /// Run the executive thread at SCHED_FIFO with this priority (1..=99).
@@ -140,9 +140,7 @@ impl TimingArgs {
             TaskSet::Synthetic => super::synthetic::SYNTHETIC.iter().map(|t| t.0).collect(),
         };
         crate::flight::check_overruns(&self.overrun, &known).map_err(|m| anyhow::anyhow!(m))?;
-        if !(self.period_ms.is_finite() && self.period_ms >= 0.01 && self.period_ms <= 60_000.0) {
-            bail!("--period-ms = {}: must be in [0.01, 60000]", self.period_ms);
-        }
+        crate::cli::period::period_ns(self.period_ms).map_err(anyhow::Error::msg)?;
         if let Some(p) = self.priority {
             if !(1..=99).contains(&p) {
                 bail!("--priority = {p}: must be in [1, 99]");
