@@ -960,3 +960,26 @@ pub fn terminal_table<L>(s: &Summary<L>) -> String {
     }
     m
 }
+
+#[cfg(test)]
+mod tests {
+    use super::RunKind;
+
+    /// `summary.json`, `report.md` and the terminal name a run kind as they did when it was a
+    /// string: the files do not change by a byte.
+    #[test]
+    fn run_kinds_are_written_as_before() {
+        for (k, name, closed) in [
+            (RunKind::OpenLoop, "open_loop", false),
+            (RunKind::ClosedLoop, "closed_loop", true),
+            (RunKind::PilLockstep, "pil_lockstep", true),
+            (RunKind::PilWallClock, "pil_wall_clock", true),
+        ] {
+            assert_eq!(serde_json::to_string(&k).ok(), Some(format!("\"{name}\"")));
+            assert_eq!(
+                (k.name(), k.to_string(), k.closed()),
+                (name, name.into(), closed)
+            );
+        }
+    }
+}
