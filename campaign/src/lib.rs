@@ -44,25 +44,14 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
+use dfac::report::RunKind;
 use dfac::results;
 use dfac::runner::{self, RunOptions};
 pub use rows::{Metrics, Row, Status};
 pub use spec::{Campaign, CampaignError, Case, Meta};
 
-/// A failure with the exit code it maps to (`dfac::exit`).
-#[derive(Debug)]
-pub struct Failure {
-    /// Exit code.
-    pub code: u8,
-    /// What went wrong.
-    pub error: anyhow::Error,
-}
-
-impl Failure {
-    fn new(code: u8, error: anyhow::Error) -> Self {
-        Self { code, error }
-    }
-}
+/// A failure with the exit code it maps to: the one the binary maps for every command.
+pub use dfac::exit::Failure;
 
 /// Bad input (exit 2) whatever the causes in its chain (a campaign file that is a folder
 /// fails with an I/O error, which alone would be a run-time failure).
@@ -658,7 +647,7 @@ fn simulate(
         progress: false,
     };
     let outcome = runner::closed_loop(&case.scenario, &opts)?;
-    let summary = dfac::report::summarise(&case.scenario, &outcome, "closed_loop")?;
+    let summary = dfac::report::summarise(&case.scenario, &outcome, RunKind::ClosedLoop)?;
     Ok((outcome, summary))
 }
 
@@ -744,7 +733,7 @@ impl Shared<'_> {
                 if worst || kept_failing {
                     self.keep_folder(i, |tmp| {
                         results::write(&tmp.join("scenario.toml"), case.scenario.to_toml())?;
-                        dfac::report::write(&case.scenario, &outcome, tmp, "closed_loop")?;
+                        dfac::report::write(&case.scenario, &outcome, tmp, RunKind::ClosedLoop)?;
                         Ok(())
                     })?;
                 }
@@ -903,7 +892,7 @@ fn rerun(
     };
     let outcome = runner::closed_loop(&case.scenario, &opts).map_err(kept)?;
     let summary =
-        dfac::report::write(&case.scenario, &outcome, &dir, "closed_loop").map_err(kept)?;
+        dfac::report::write(&case.scenario, &outcome, &dir, RunKind::ClosedLoop).map_err(kept)?;
     // A stop before the results are complete leaves them incomplete (as `dfac run`).
     if let Err(i) = dfac_ipc::process::check() {
         return Err(kept(anyhow::Error::new(i).context("writing the report")));
