@@ -68,9 +68,9 @@ fn by_hand(t: &mut DfacTasks, frames: &[SensorFrame], timed_from: usize) -> (f64
         let (chain, (_, corr)) = t.table();
         if k % u64::from(period) == u64::from(offset) {
             if pending {
-                Bus::publish(dfac_tasks::dfac::names::ML3_CORRECTION, &mut bus, &view);
+                Bus::publish(&mut bus, &view);
             }
-            Bus::sample(dfac_tasks::dfac::names::ML3_CORRECTION, &mut view, &bus);
+            Bus::sample(&mut view, &bus);
             pending = true;
         }
         bus.sensors = *s;
@@ -108,9 +108,9 @@ fn one_task(start: &DfacTasks, frames: &[SensorFrame], which: usize, releases: u
             let released = k % u64::from(period) == u64::from(offset);
             if released {
                 if pending {
-                    Bus::publish(dfac_tasks::dfac::names::ML3_CORRECTION, &mut bus, &view);
+                    Bus::publish(&mut bus, &view);
                 }
-                Bus::sample(dfac_tasks::dfac::names::ML3_CORRECTION, &mut view, &bus);
+                Bus::sample(&mut view, &bus);
                 pending = true;
             }
             bus.sensors = *s;

@@ -32,15 +32,14 @@ struct Hand {
 
 impl Hand {
     fn step(&mut self, s: &SensorFrame) -> f64 {
-        use dfac_tasks::dfac::names::ML3_CORRECTION;
         use dfac_tasks::DfacTask;
         let (chain, (d, corr)) = self.tasks.table();
         let released = self.k % u64::from(d.period) == u64::from(d.offset);
         if released {
             if self.pending {
-                Bus::publish(ML3_CORRECTION, &mut self.bus, &self.view);
+                Bus::publish(&mut self.bus, &self.view);
             }
-            Bus::sample(ML3_CORRECTION, &mut self.view, &self.bus);
+            Bus::sample(&mut self.view, &self.bus);
             self.pending = true;
         }
         self.bus.sensors = *s;

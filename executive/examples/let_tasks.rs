@@ -31,8 +31,8 @@ struct Bus {
 /// The estimator reads the measurement at its release and writes its estimate at its
 /// deadline, 10 frames later; in between the bus never sees its half-done work.
 const ESTIMATOR_IO: LetIo<Bus> = LetIo {
-    sample: |_, view, bus| view.measurement = bus.measurement,
-    publish: |_, bus, view| bus.disturbance = view.disturbance,
+    sample: |view, bus| view.measurement = bus.measurement,
+    publish: |bus, view| bus.disturbance = view.disturbance,
 };
 
 const FRAMES: u64 = 100;

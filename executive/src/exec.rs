@@ -624,7 +624,7 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                     if d.ok && d.frame + period == k {
                         let e = &mut self.table.lets[j];
                         if let Some(view) = e.view.as_deref() {
-                            (e.io.publish)(spec.name(), bus, view);
+                            (e.io.publish)(bus, view);
                         }
                     }
                 } else {
@@ -652,7 +652,7 @@ impl<'a, B: ?Sized, C: Clock, const N: usize> Executive<'a, B, C, N> {
                 let e = &mut self.table.lets[j];
                 match (free, e.view.take()) {
                     (true, Some(view)) => {
-                        (e.io.sample)(spec.name(), view, bus);
+                        (e.io.sample)(view, bus);
                         let st = &mut self.lets[j];
                         st.outstanding = Some(k);
                         st.missed = false;

@@ -90,9 +90,9 @@ impl<B: ?Sized, R: TaskResult, F: FnMut(u64, &mut B) -> R> Task<B> for F {
 /// writes from its view to the bus at its deadline. Plain functions: no state, no allocation.
 pub struct LetIo<B: ?Sized> {
     /// Inputs at the release.
-    pub sample: fn(&'static str, &mut B, &B),
+    pub sample: fn(&mut B, &B),
     /// Outputs at the deadline.
-    pub publish: fn(&'static str, &mut B, &B),
+    pub publish: fn(&mut B, &B),
 }
 
 impl<B: ?Sized> Clone for LetIo<B> {
@@ -440,8 +440,8 @@ mod tests {
     #[test]
     fn let_tasks_follow_the_direct_ones_and_are_validated_together() {
         let io = LetIo::<u32> {
-            sample: |_, v, b| *v = *b,
-            publish: |_, b, v| *b = *v,
+            sample: |v, b| *v = *b,
+            publish: |b, v| *b = *v,
         };
         let (mut a, mut b, mut c) = (
             |_: u64, _: &mut u32| {},

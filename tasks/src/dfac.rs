@@ -426,17 +426,16 @@ pub struct Bus {
 
 impl Bus {
     /// LET input of the DFAC's one LET task, the ML3 correction ([`CorrectionInput`]), copied
-    /// into its view at its release. The executive's task-name argument is not looked at: the
-    /// inputs are the type's, not a name's.
-    pub fn sample(_task: &str, view: &mut Bus, published: &Bus) {
+    /// into its view at its release.
+    pub fn sample(view: &mut Bus, published: &Bus) {
         // Destructured whole: a field added to the inputs does not compile until placed here.
         let CorrectionInput { fix } = CorrectionInput::of(published);
         view.fix = fix;
     }
 
     /// LET output of the ML3 correction ([`CorrectionOutput`]), copied from its view at its
-    /// deadline (the task-name argument is not looked at).
-    pub fn publish(_task: &str, published: &mut Bus, view: &Bus) {
+    /// deadline.
+    pub fn publish(published: &mut Bus, view: &Bus) {
         published.ml3_correction = view.ml3_correction;
     }
 }
@@ -1922,7 +1921,7 @@ mod tests {
         assert!(bus.fix.is_some());
         // Sample: the view gets the fix and nothing else.
         let mut view = Bus::default();
-        Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+        Bus::sample(&mut view, &bus);
         assert_eq!(
             view,
             Bus {
@@ -1933,7 +1932,7 @@ mod tests {
         assert_eq!(CorrectionInput::of(&view), CorrectionInput::of(&bus));
         // The name is not what routes the copy: the types are.
         let mut other = Bus::default();
-        Bus::sample("", &mut other, &bus);
+        Bus::sample(&mut other, &bus);
         assert_eq!(other, view);
         // The release on the view writes its output and nothing else: the first fix starts
         // the ring, the correction is for the deadline (release + period).
@@ -1952,7 +1951,7 @@ mod tests {
         };
         view.fix = None;
         let before = bus;
-        Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+        Bus::publish(&mut bus, &view);
         assert_eq!(
             bus,
             Bus {
@@ -1971,8 +1970,8 @@ mod tests {
         for k in 0..30u64 {
             let released = k % u64::from(period) == u64::from(offset);
             if released {
-                Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
-                Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+                Bus::publish(&mut bus, &view);
+                Bus::sample(&mut view, &bus);
             }
             // A fix every second, delivered 2 frames after it was sampled.
             bus.sensors = sensors(k, 2.min(k));

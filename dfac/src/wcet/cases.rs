@@ -299,9 +299,9 @@ pub fn cases(frames: &[SensorFrame], search: usize) -> anyhow::Result<Vec<Case>>
         let released = frame % u64::from(corr.period) == u64::from(corr.offset);
         if released {
             if pending {
-                Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
+                Bus::publish(&mut bus, &view);
             }
-            Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+            Bus::sample(&mut view, &bus);
             pending = true;
         }
         bus.sensors = *s;

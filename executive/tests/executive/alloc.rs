@@ -128,8 +128,8 @@ fn preemptive_frames_do_not_allocate_in_either_thread() {
     };
     let mut view = 0u64;
     let io = LetIo::<u64> {
-        sample: |_, v, b| *v = *b,
-        publish: |_, b, v| *b = *v,
+        sample: |v, b| *v = *b,
+        publish: |b, v| *b = *v,
     };
     let table = TaskTable::<u64, 2>::builder()
         .task(TaskSpec::new("fast", 1), &mut fast)

@@ -20,8 +20,8 @@ struct Bus {
 }
 
 const IO: LetIo<Bus> = LetIo {
-    sample: |_, view, bus| view.x = bus.x,
-    publish: |_, bus, view| bus.y = view.y,
+    sample: |view, bus| view.x = bus.x,
+    publish: |bus, view| bus.y = view.y,
 };
 
 /// Runs `frames` frames of a fast writer/reader and a slow (period 10, offset 3) task that
