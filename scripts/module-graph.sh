@@ -60,9 +60,14 @@ def cycle(nodes, edges):
 
 def mermaid(title, nodes, edges):
     print(f"{title}\n\n```mermaid\ngraph TD")
+    # A node without edges of its own is drawn as a target; alone only if nothing points to it.
+    targets = {m for ms in edges.values() for m in ms}
     for n in sorted(nodes):
         deps = " & ".join(node(m) for m in sorted(edges.get(n, ())))
-        print(f"    {node(n)}" + (f" --> {deps}" if deps else ""))
+        if deps:
+            print(f"    {node(n)} --> {deps}")
+        elif n not in targets:
+            print(f"    {node(n)}")
     print("```\n")
 
 

@@ -13,10 +13,10 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use dfac::cli::controller::ControllerArgs;
+use dfac::cli::pil::PilArgs;
 use dfac::cli::run::{PlantArgs, RunArgs};
 use dfac::cli::tools::{MonitorArgs, ReplayArgs, ScenarioCommandArgs};
 use dfac::exit::{self, Failure};
-use dfac::pil::supervisor::PilArgs;
 
 #[derive(Parser)]
 #[command(
@@ -93,7 +93,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Plant(args) => dfac::cli::run::plant(args),
         Command::Controller(args) => dfac::cli::controller::controller(args),
         Command::Replay(args) => dfac::cli::tools::replay(args),
-        Command::Pil(args) => dfac::pil::supervisor::pil(args),
+        Command::Pil(args) => dfac::cli::pil::pil(args),
         Command::Monitor(args) => dfac::cli::tools::monitor(args),
     }
 }

@@ -6,6 +6,7 @@
 pub mod args;
 pub mod controller;
 pub mod period;
+pub mod pil;
 pub mod run;
 pub mod tools;
 
