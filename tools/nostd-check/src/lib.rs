@@ -5,7 +5,6 @@
 #![forbid(unsafe_code)]
 
 use dfac_ipc::{CommandFrame, SensorFrame, N_MTA};
-use dfac_tasks::dfac::names;
 use dfac_tasks::gains::EigenvalueSets;
 use dfac_tasks::{Bus, DfacConfig, DfacTask, DfacTasks, Nominal};
 
@@ -59,8 +58,8 @@ pub fn step(
         let (chain, (corr_decl, corr)) = tasks.table();
         let released = k % u64::from(corr_decl.period) == u64::from(corr_decl.offset);
         if released {
-            Bus::publish(names::ML3_CORRECTION, &mut bus, &view);
-            Bus::sample(names::ML3_CORRECTION, &mut view, &bus);
+            Bus::publish(&mut bus, &view);
+            Bus::sample(&mut view, &bus);
         }
         bus.sensors = *s;
         for (_, t) in chain {
