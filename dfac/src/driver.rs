@@ -1,13 +1,13 @@
 //! The frame driver: where a frame happens. The plant side steps the fine model under a
-//! command and accumulates the run's outputs ([`PlantFrames`]: hashes, report columns, the
-//! state check), and [`fly`] is the lockstep plant loop around it (stop flag, telemetry file,
-//! progress); a [`Law`] answers each sensor frame with a command frame. The laws: the DFAC in
-//! this process ([`crate::flight::Dfac`]), the DFAC in another process ([`Remote`]), the
-//! open-loop law ([`dfac_tasks::open_loop::OpenLoop`]) and the commands of a log
-//! ([`Recorded`]). `dfac run`, the lockstep PIL plant and campaigns fly the plant with [`fly`];
-//! the wall-clock PIL plant steps [`PlantFrames`] in its own release; the PIL controllers and
-//! `dfac replay` answer frames with the in-process law.
-
+//! command with its state check ([`step_plant`]) and accumulates the run's outputs
+//! ([`PlantFrames`]: hashes, report columns); [`fly`] is the lockstep plant loop around them
+//! (stop flag, telemetry file, progress); a [`Law`] answers each sensor frame with a command
+//! frame. The laws: the DFAC in this process ([`crate::flight::Dfac`]), the DFAC in another
+//! process ([`Remote`]), the open-loop law ([`dfac_tasks::open_loop::OpenLoop`]) and the
+//! commands of a log ([`Recorded`]). `dfac run`, the lockstep PIL plant and campaigns fly the
+//! plant with [`fly`]; the wall-clock PIL plant calls [`step_plant`] in its own release and
+//! records the frames into [`PlantFrames`] after the run (no hashing on its real-time path);
+//! the PIL controllers and `dfac replay` answer frames with the in-process law.
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -15,7 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use dfac_executive::{CpuTime, Executive, Lockstep, TaskSpec, TaskTable, TimingReport};
 use dfac_ipc::transport::{Link, PlantSide, Wait};
-use dfac_ipc::{AsBytes, CommandFrame, SensorFrame, TruthFrame};
+use dfac_ipc::{CommandFrame, SensorFrame, TruthFrame};
 use dfac_sim::Plant;
 use dfac_tasks::open_loop::OpenLoop;
 
@@ -222,13 +222,23 @@ pub fn with_remote<R>(
     with_scheduled("dfac_remote", remote, body)
 }
 
-/// The plant's side of a run: the fine model stepped frame by frame, with the run's outputs
-/// accumulated in the order every command hashes them (frame 0's sensors and truth; then per
-/// frame the command, the next sensors and truth).
+/// Applies `cmd` over the next frame and checks the state: the one place a run steps the plant.
+#[inline]
+pub fn step_plant(
+    plant: &mut Plant,
+    cmd: &CommandFrame,
+) -> Result<(SensorFrame, TruthFrame), dfac_sim::SimError> {
+    let (s, t) = plant.step(cmd);
+    plant.check_state()?;
+    Ok((s, t))
+}
+
+/// The plant's side of a run's outputs, accumulated in the order every command hashes them
+/// (frame 0's sensors and truth; then per frame the command, the next sensors and truth): the
+/// hashes and the report's columns.
 pub struct PlantFrames {
     hashes: Hashes,
     columns: Columns,
-    frames: u64,
 }
 
 impl PlantFrames {
@@ -239,29 +249,15 @@ impl PlantFrames {
         Self {
             hashes,
             columns: Columns::with_capacity(usize::try_from(n).unwrap_or(0)),
-            frames: 0,
         }
     }
 
-    /// Applies `cmd` over the next frame: steps the plant, checks its state, records the frame.
+    /// Records a frame: `cmd` applied, giving `s` and `t`.
     #[inline]
-    pub fn step(
-        &mut self,
-        plant: &mut Plant,
-        cmd: &CommandFrame,
-    ) -> Result<(SensorFrame, TruthFrame), dfac_sim::SimError> {
+    pub fn record(&mut self, cmd: &CommandFrame, s: &SensorFrame, t: &TruthFrame) {
         self.hashes.command(cmd);
-        let (s, t) = plant.step(cmd);
-        plant.check_state()?;
-        self.hashes.telemetry(&s, &t);
-        self.columns.push(&s, &t);
-        self.frames += 1;
-        Ok((s, t))
-    }
-
-    /// Frames stepped.
-    pub fn frames(&self) -> u64 {
-        self.frames
+        self.hashes.telemetry(s, t);
+        self.columns.push(s, t);
     }
 
     /// The command and telemetry hashes and the report's columns.
@@ -353,13 +349,14 @@ pub fn fly(
                 break;
             }
         };
-        (s, t) = match frames.step(plant, &cmd) {
+        (s, t) = match step_plant(plant, &cmd) {
             Ok(st) => st,
             Err(e) => {
                 stopped = Some(anyhow::Error::new(e).context("the fine model"));
                 break;
             }
         };
+        frames.record(&cmd, &s, &t);
         if let Some(w) = telemetry.as_mut() {
             if let Err(e) = w.row(&s, &cmd, &t) {
                 stopped = Some(anyhow::Error::new(e).context(format!("writing {file}")));
@@ -394,11 +391,6 @@ pub fn fly(
         telemetry_hash,
         columns,
     })
-}
-
-/// Whether two command streams are the same bit for bit.
-pub fn same_commands(a: &[CommandFrame], b: &[CommandFrame]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.as_bytes() == y.as_bytes())
 }
 
 #[cfg(test)]

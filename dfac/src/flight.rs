@@ -159,11 +159,6 @@ impl<'a> Dfac<'_, 'a> {
     pub fn report(&self) -> dfac_executive::TimingReport {
         self.exec.report()
     }
-
-    /// Its configuration.
-    pub fn config(&self) -> &Config {
-        self.exec.config()
-    }
 }
 
 /// Runs `body` with a fresh DFAC (its task set on a lockstep executive of the flight frame),

@@ -16,7 +16,7 @@ use dfac_sim::Plant;
 
 use super::policy::{CommandPolicy, CommandState};
 use super::{LinkCounters, PlantLink, WallClock, HIST_MAX_NS, WATCH_EVERY};
-use crate::driver::PlantFrames;
+use crate::driver::{step_plant, PlantFrames};
 use crate::runner::{RunOptions, RunOutcome, GIVE_UP};
 use crate::scenario::Scenario;
 use crate::telemetry::TelemetryWriter;
@@ -51,8 +51,6 @@ pub fn plant(
         .context("starting the liveness watch")?;
     let n = scn.frames();
     let (s0, t0) = plant.initial();
-    // The run's hashes and columns, accumulated in the release (sized now: no allocation).
-    let mut out = PlantFrames::new(scn, n, &s0, &t0);
     // Everything the loop writes, allocated now.
     let mut frames: Vec<(SensorFrame, CommandFrame, TruthFrame)> = Vec::with_capacity(n as usize);
     let mut stamps: Vec<FrameStamps> = Vec::with_capacity(n as usize);
@@ -109,7 +107,7 @@ pub fn plant(
                 return;
             }
             st.applied = held.frame;
-            let (s, t) = match out.step(&mut plant, &held) {
+            let (s, t) = match step_plant(&mut plant, &held) {
                 Ok(st) => st,
                 Err(e) => {
                     *error = Some(anyhow::Error::new(e).context("the fine model"));
@@ -177,6 +175,11 @@ pub fn plant(
         });
     }
     files?;
+    // Hashes and columns after the run, off the real-time path.
+    let mut out = PlantFrames::new(scn, n, &s0, &t0);
+    for (s, c, t) in &frames {
+        out.record(c, s, t);
+    }
     let (command_hash, telemetry_hash, columns) = out.finish();
     Ok(RunOutcome {
         frames: n,
