@@ -99,7 +99,7 @@ fn components(c: &mut Criterion) {
                 black_box(&s),
                 0.1,
                 &inertia,
-                |_, st, _| dfac_sim::dynamics::Loads {
+                |_, st| dfac_sim::dynamics::Loads {
                     accel: -mu * st.r / st.r.norm().powi(3),
                     torque: nalgebra::Vector3::zeros(),
                 },

@@ -99,6 +99,28 @@ pub struct GravityConfig {
     pub degree: usize,
     /// Maximum order (0..degree).
     pub order: usize,
+    /// How the RK4 stages evaluate the field (see [`GravityStages`]).
+    pub stages: GravityStages,
+}
+
+/// How the RK4 stages of a step evaluate the gravity field (`plant.gravity.stages`). The
+/// central term and J2 are evaluated in closed form at every stage in both approximations;
+/// "the rest" is the field beyond them (degree 2's tesseral terms and every higher degree),
+/// whose gradient is ~4e-10 1/s^2 at degree 10 and GOCE's altitude.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GravityStages {
+    /// The whole field at every stage: the exact setting (4 evaluations a step).
+    Every,
+    /// The rest at a step's first stage is the last step's fourth: the same time, about
+    /// h^3 |dg/dt| / 12 ~ 1e-6 m away (force error ~1e-15 m/s^2). 3 evaluations a step.
+    Reuse,
+    /// `reuse`, and stages 2 and 3 from the cubic through the rest at the last four step
+    /// boundaries (the trajectory at mid-step), minus and plus half the rest's change along the
+    /// stage 2 -> 3 displacement (the two stages sit about h^2 g / 8 inside and outside the
+    /// trajectory), that change measured every [`crate::gravity::DERIVATIVE_REFRESH`] steps by
+    /// evaluating both. Only stage 4 evaluates otherwise: 1.125 a step.
+    Predicted,
 }
 
 /// Gravity coefficient sets compiled into satkit (no data download).
@@ -524,6 +546,9 @@ pub struct StarTrackerConfig {
 pub struct IntegratorConfig {
     /// RK4 sub-steps per frame (1..100).
     pub substeps: u32,
+    /// Polynomial order of the environment caches' extrapolation between samples (density,
+    /// gas, wind, magnetic field, panel coefficients): 1 linear, 2 quadratic.
+    pub cache_order: u32,
 }
 
 /// A closed range check that names the key.
@@ -902,6 +927,13 @@ impl PlantConfig {
             0.0,
             3600.0,
         )?;
+        if !(1..=2).contains(&self.integrator.cache_order) {
+            return Err(SimError::config(
+                "plant.integrator.cache_order",
+                self.integrator.cache_order,
+                "must be 1 (linear) or 2 (quadratic)",
+            ));
+        }
         if !(1..=100).contains(&self.integrator.substeps) {
             return Err(SimError::config(
                 "plant.integrator.substeps",

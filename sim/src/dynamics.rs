@@ -104,27 +104,87 @@ impl State {
     }
 }
 
-/// One classical RK4 step of length `h`. `loads(t_offset, &state)` evaluates the right-hand
-/// side and may record what it computes; the four stages are at offsets 0, h/2, h/2, h with
-/// weights 1/6, 1/3, 1/3, 1/6, which it receives as its third argument so that the caller can
-/// accumulate step means consistent with the integration.
+/// One RK4 stage as the right-hand side sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stage {
+    /// 0..4 in RK4's order.
+    pub index: usize,
+    /// Time from the step's start: 0, h/2, h/2, h.
+    pub offset: f64,
+    /// RK4 weight: 1/6, 1/3, 1/3, 1/6.
+    pub weight: f64,
+}
+
+/// One classical RK4 step of length `h`. `loads(stage, &state)` evaluates the right-hand side
+/// and may record what it computes; it receives the stage's index, time offset and weight so
+/// that the caller can share work between stages and accumulate step means consistent with the
+/// integration.
 #[inline]
-pub fn rk4_step<F>(s: &State, h: f64, inertia: &Inertia, mut loads: F) -> State
+pub fn rk4_step<F>(s: &State, h: f64, inertia: &Inertia, loads: F) -> State
 where
-    F: FnMut(f64, &State, f64) -> Loads,
+    F: FnMut(Stage, &State) -> Loads,
 {
-    let k1 = s.deriv(&loads(0.0, s, 1.0 / 6.0), inertia);
+    // A zero carry adds each increment as a plain sum: the same bits as without one.
+    rk4_step_carried(s, &mut Carry::default(), h, inertia, loads)
+}
+
+/// What compensated (Kahan) summation of the position and velocity increments has not yet
+/// added: the low-order bits a plain `r + dr` drops. Over the 53,700 steps of a revolution at
+/// 0.1 s those drops add up to ~1 um in position (ulp(6.6e6 m) = 9e-10 m per step, partly
+/// systematic); carried, they stay at the force evaluation's round-off (test orbit_reference).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Carry {
+    r: Vector3<f64>,
+    v: Vector3<f64>,
+}
+
+/// `x + d` with Kahan's compensation `c` (updated): the sum rounded once per step as if the
+/// increments had been added exactly.
+#[inline]
+fn kahan(x: &Vector3<f64>, d: Vector3<f64>, c: &mut Vector3<f64>) -> Vector3<f64> {
+    let y = d - *c;
+    let t = x + y;
+    *c = (t - x) - y;
+    t
+}
+
+/// [`rk4_step`] with the position and velocity increments added through `carry`.
+#[inline]
+pub fn rk4_step_carried<F>(
+    s: &State,
+    carry: &mut Carry,
+    h: f64,
+    inertia: &Inertia,
+    mut loads: F,
+) -> State
+where
+    F: FnMut(Stage, &State) -> Loads,
+{
+    let stage = |index, offset, weight| Stage {
+        index,
+        offset,
+        weight,
+    };
+    let k1 = s.deriv(&loads(stage(0, 0.0, 1.0 / 6.0), s), inertia);
     let s2 = s.add(&k1, 0.5 * h);
-    let k2 = s2.deriv(&loads(0.5 * h, &s2, 1.0 / 3.0), inertia);
+    let k2 = s2.deriv(&loads(stage(1, 0.5 * h, 1.0 / 3.0), &s2), inertia);
     let s3 = s.add(&k2, 0.5 * h);
-    let k3 = s3.deriv(&loads(0.5 * h, &s3, 1.0 / 3.0), inertia);
+    let k3 = s3.deriv(&loads(stage(2, 0.5 * h, 1.0 / 3.0), &s3), inertia);
     let s4 = s.add(&k3, h);
-    let k4 = s4.deriv(&loads(h, &s4, 1.0 / 6.0), inertia);
+    let k4 = s4.deriv(&loads(stage(3, h, 1.0 / 6.0), &s4), inertia);
     let h6 = h / 6.0;
     let q = s.q.quaternion() + (k1.dq + (k2.dq + k3.dq) * 2.0 + k4.dq) * h6;
     State {
-        r: s.r + (k1.dr + 2.0 * (k2.dr + k3.dr) + k4.dr) * h6,
-        v: s.v + (k1.dv + 2.0 * (k2.dv + k3.dv) + k4.dv) * h6,
+        r: kahan(
+            &s.r,
+            (k1.dr + 2.0 * (k2.dr + k3.dr) + k4.dr) * h6,
+            &mut carry.r,
+        ),
+        v: kahan(
+            &s.v,
+            (k1.dv + 2.0 * (k2.dv + k3.dv) + k4.dv) * h6,
+            &mut carry.v,
+        ),
         q: UnitQuaternion::new_normalize(q),
         w: s.w + (k1.dw + 2.0 * (k2.dw + k3.dw) + k4.dw) * h6,
     }

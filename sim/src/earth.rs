@@ -156,21 +156,48 @@ pub fn r_earth_sin_cos(s: f64, c: f64) -> Matrix3<f64> {
 }
 
 /// Geodetic (latitude rad, longitude rad, height m) of an Earth-fixed position (WGS-84,
-/// fixed-point iteration on latitude, ten rounds: converged below 0.1 mm at LEO).
+/// [`geodetic_lat_height`]'s closed form).
 pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
     let lon = r.y.atan2(r.x);
     let (lat, h) = geodetic_lat_height(r);
     (lat, lon, h)
 }
 
-/// The latitude and height of [`geodetic`] without the longitude (its arctangent is a tenth of
-/// the conversion): the same operations on the same inputs, so the same bits.
+/// The geodetic latitude (rad) and height (m) of an Earth-fixed position, WGS-84, in closed
+/// form: Vermeille (2011), "An analytical method to transform geocentric into geodetic
+/// coordinates", J. Geodesy 85, eq. 14-21 (one cube root, four square roots, one arctangent;
+/// valid outside the ellipsoid's evolute, i.e. everywhere more than ~50 km from the centre).
+/// Agrees with [`geodetic_lat_height_iterated`] within 5e-9 m and 1e-15 rad over 150-1000 km
+/// (test `closed_form_geodetic_matches_the_iteration`), at a fifth of its cost.
+#[inline]
+pub fn geodetic_lat_height(r: &Vector3<f64>) -> (f64, f64) {
+    let e2 = WGS84_F * (2.0 - WGS84_F);
+    let e4 = e2 * e2;
+    let a2 = R_EQUATOR * R_EQUATOR;
+    let rho2 = r.x * r.x + r.y * r.y;
+    let p = rho2 / a2;
+    let q = (1.0 - e2) / a2 * r.z * r.z;
+    let rr = (p + q - e4) / 6.0;
+    let s = e4 * p * q / (4.0 * rr * rr * rr);
+    let t = (1.0 + s + (s * (2.0 + s)).sqrt()).cbrt();
+    let u = rr * (1.0 + t + 1.0 / t);
+    let v = (u * u + e4 * q).sqrt();
+    let w = e2 * (u + v - q) / (2.0 * v);
+    let k = (u + v + w * w).sqrt() - w;
+    let d = k * rho2.sqrt() / (k + e2);
+    let dz = (d * d + r.z * r.z).sqrt();
+    let lat = 2.0 * r.z.atan2(d + dz);
+    let h = (k + e2 - 1.0) / k * dz;
+    (lat, h)
+}
+
+/// The geodetic latitude and height by fixed-point iteration on the latitude (at most ten
+/// rounds): the conversion before the closed form, kept as its test's reference.
 ///
 /// A round that returns its own input latitude is a fixed point: every later round would
 /// recompute the same latitude and height, so stopping there gives the ten-round result bit
 /// for bit (at LEO that happens after about five rounds).
-#[inline]
-pub fn geodetic_lat_height(r: &Vector3<f64>) -> (f64, f64) {
+pub fn geodetic_lat_height_iterated(r: &Vector3<f64>) -> (f64, f64) {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let p = (r.x * r.x + r.y * r.y).sqrt();
     let mut lat = r.z.atan2(p * (1.0 - e2));
@@ -219,6 +246,38 @@ mod tests {
         let d = e.gmst(86_164.090_5) - e.gmst(0.0);
         // One sidereal day turns the Earth once, to the precision of the rate constant.
         assert!((d - std::f64::consts::TAU).abs() < 1e-6, "{d}");
+    }
+
+    #[test]
+    fn closed_form_geodetic_matches_the_iteration() {
+        let (mut dh, mut dlat) = (0.0f64, 0.0f64);
+        for i in 0..=180 {
+            let lat = (i as f64 - 90.0).to_radians();
+            for h in [150e3, 255e3, 400e3, 1000e3] {
+                for lon in [0.0f64, 1.0, -2.5] {
+                    // The point at geodetic (lat, lon, h), from the ellipsoid's normal.
+                    let e2 = WGS84_F * (2.0 - WGS84_F);
+                    let n = R_EQUATOR / (1.0 - e2 * lat.sin().powi(2)).sqrt();
+                    let r = Vector3::new(
+                        (n + h) * lat.cos() * lon.cos(),
+                        (n + h) * lat.cos() * lon.sin(),
+                        (n * (1.0 - e2) + h) * lat.sin(),
+                    );
+                    let (a, b) = (geodetic_lat_height(&r), geodetic_lat_height_iterated(&r));
+                    dlat = dlat.max((a.0 - b.0).abs());
+                    dh = dh.max((a.1 - b.1).abs());
+                    // Both against the point's own coordinates: the round-trip's round-off.
+                    assert!(
+                        (a.0 - lat).abs() < 1e-14 && (a.1 - h).abs() < 1e-8,
+                        "{a:?} {lat} {h}"
+                    );
+                }
+            }
+        }
+        // Round-off of 7e6 m quantities (ulp 9.3e-10 m) through a dozen operations: a few ulp
+        // (measured 3.4e-9 m), ~1e-16 rad.
+        assert!(dh < 5e-9, "height {dh:e} m");
+        assert!(dlat < 1e-15, "latitude {dlat:e} rad");
     }
 
     #[test]

@@ -11,7 +11,7 @@
 use nalgebra::{Matrix3, Vector3};
 use satkit::earthgravity::{ensure_loaded, Gravity as Model, GravityModel};
 
-use crate::config::{GravityConfig, GravityModelName};
+use crate::config::{GravityConfig, GravityModelName, GravityStages};
 use crate::SimError;
 
 /// A loaded spherical-harmonic model truncated at a degree and order.
@@ -76,9 +76,164 @@ impl Gravity {
         [a[0], a[1], a[2]]
     }
 
+    /// The central term and J2 alone in closed form, Earth-fixed axes, m/s^2: the gradient of
+    /// mu/r (1 + C20 (R/r)^2 P2(z/r)) with satkit's unnormalised C20 = -J2.
+    #[inline]
+    pub fn central_j2_ef(&self, r_ef: &Vector3<f64>) -> Vector3<f64> {
+        let m = self.model;
+        let r2 = r_ef.norm_squared();
+        let r = r2.sqrt();
+        let mu_r3 = m.gravity_constant / (r2 * r);
+        // -(3/2) J2 (R/r)^2 = (3/2) C20 R^2 / r^2.
+        let k = 1.5 * m.coeffs[(2, 0)] * m.radius * m.radius / r2;
+        let zz = 5.0 * r_ef.z * r_ef.z / r2;
+        let xy = -mu_r3 * (1.0 - k * (1.0 - zz));
+        Vector3::new(
+            xy * r_ef.x,
+            xy * r_ef.y,
+            -mu_r3 * (1.0 - k * (3.0 - zz)) * r_ef.z,
+        )
+    }
+
+    /// The field at RK4 stage `stage` (0..4) of a step at Earth-fixed `r_ef`, as
+    /// `plant.gravity.stages` asks (see [`GravityStages`]): the whole field, or the central term
+    /// and J2 plus the rest of the field, evaluated or taken from `memo`.
+    #[inline]
+    pub fn accel_stage(
+        &self,
+        stages: GravityStages,
+        memo: &mut StageMemo,
+        stage: usize,
+        r_ef: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        if stages == GravityStages::Every {
+            return self.accel_ef(r_ef);
+        }
+        let low = self.central_j2_ef(r_ef);
+        let rest = |memo: &mut StageMemo| {
+            memo.evaluations = memo.evaluations.wrapping_add(1);
+            self.accel_ef(r_ef) - low
+        };
+        let predicting = stages == GravityStages::Predicted;
+        let value = match stage {
+            // The last step's fourth stage, when this is where it was (a first step, or a
+            // state set from outside, is farther: it evaluates and the history restarts).
+            0 => {
+                if (r_ef - memo.last.0).norm_squared() < REUSE_RADIUS_M * REUSE_RADIUS_M {
+                    memo.last.1
+                } else {
+                    let v = rest(memo);
+                    memo.history = [v; 4];
+                    memo.history_len = 1;
+                    v
+                }
+            }
+            // Stage 2 at mid-step, half a stage 2 -> 3 displacement inside the trajectory.
+            1 if predicting => {
+                memo.since_refresh += 1;
+                memo.predicting = memo.history_len >= 4 && memo.since_refresh < DERIVATIVE_REFRESH;
+                if memo.predicting {
+                    memo.mid = midpoint(&memo.history);
+                    memo.mid - memo.derivative.1 * 0.5
+                } else {
+                    rest(memo)
+                }
+            }
+            // Stage 3: stage 2's rest plus the derivative along their displacement.
+            2 if predicting => {
+                let d = r_ef - memo.second.0;
+                let (dr, da) = memo.derivative;
+                // The displacement's share along the measured one; about 1 from step to step.
+                let k = d.dot(&dr) / dr.norm_squared();
+                if memo.predicting && (0.5..2.0).contains(&k) {
+                    memo.second.1 + da * k
+                } else if memo.predicting {
+                    rest(memo)
+                } else {
+                    let v = rest(memo);
+                    memo.derivative = (d, v - memo.second.1);
+                    memo.since_refresh = 0;
+                    v
+                }
+            }
+            _ => rest(memo),
+        };
+        match stage {
+            1 => memo.second = (*r_ef, value),
+            3 => {
+                memo.last = (*r_ef, value);
+                memo.history = [memo.history[1], memo.history[2], memo.history[3], value];
+                memo.history_len = (memo.history_len + 1).min(4);
+            }
+            _ => {}
+        }
+        low + value
+    }
+
     /// Whether [`Self::accel_ef`] runs the own evaluator (AVX and FMA detected), not satkit's.
     pub fn own_evaluator(&self) -> bool {
         self.fast.is_some()
+    }
+}
+
+/// How far (m) a step's first stage may be from the last step's fourth for the rest of the
+/// field to be reused there: RK4 puts it h^3 |dg/dt| / 12 ~ 1e-6 m away; 1e-4 m at the rest's
+/// gradient (~4e-10 1/s^2 at degree 10, below 1e-8 at degree 70) is a force error below
+/// 1e-12 m/s^2.
+pub const REUSE_RADIUS_M: f64 = 1e-4;
+
+/// Steps between exact evaluations of stages 2 and 3 under [`GravityStages::Predicted`], which
+/// measure the rest's change along their displacement. That change moves on the rest's scale,
+/// ~r / (n v) ~ 90 s at degree 10, so by ~2 % over 1.6 s; stages 2 and 3 take it with opposite
+/// signs and equal RK4 weights, so the position update keeps only its second-order remainder
+/// (measured: 6e-14 m/s^2 at a stage, orbit 0.006 um after a revolution at 16 steps, 0.005 um at
+/// 4; test orbit_reference).
+pub const DERIVATIVE_REFRESH: u32 = 16;
+
+/// The cubic through the rest at the last four step boundaries, half a step beyond the last:
+/// Lagrange's weights for nodes -3, -2, -1, 0 at 1/2. Its error is 0.27 h^4 |d4/dt4| ~ 1e-17
+/// m/s^2 at degree 10 (the rest varies on ~90 s along the orbit); its round-off, 6 ulp.
+#[inline]
+fn midpoint(h: &[Vector3<f64>; 4]) -> Vector3<f64> {
+    h[0] * -0.3125 + h[1] * 1.3125 + h[2] * -2.1875 + h[3] * 2.1875
+}
+
+/// The rest of the field (beyond the central term and J2) at the stages that keep it, for
+/// [`Gravity::accel_stage`].
+#[derive(Clone, Copy, Debug)]
+pub struct StageMemo {
+    /// Position and rest at the last step's fourth stage.
+    last: (Vector3<f64>, Vector3<f64>),
+    /// Position and rest at this step's second stage.
+    second: (Vector3<f64>, Vector3<f64>),
+    /// The last exact stage 3: its displacement from stage 2 and the rest's change over it.
+    derivative: (Vector3<f64>, Vector3<f64>),
+    since_refresh: u32,
+    /// The rest at the last four step boundaries, oldest first, and how many are of this run
+    /// of consecutive steps.
+    history: [Vector3<f64>; 4],
+    history_len: usize,
+    /// Whether this step predicts stages 2 and 3, and its midpoint value.
+    predicting: bool,
+    mid: Vector3<f64>,
+    /// Whole-field evaluations made through the memo (for frame costs).
+    pub evaluations: u32,
+}
+
+impl Default for StageMemo {
+    fn default() -> Self {
+        let nan = Vector3::repeat(f64::NAN);
+        Self {
+            last: (nan, nan),
+            second: (nan, nan),
+            derivative: (nan, nan),
+            since_refresh: DERIVATIVE_REFRESH,
+            history: [nan; 4],
+            history_len: 0,
+            predicting: false,
+            mid: nan,
+            evaluations: 0,
+        }
     }
 }
 

@@ -5,10 +5,13 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use crate::actuators::{Ita, Mta, Torquers};
 use crate::aero::panels::{Gas, Linearised, Panel, PanelModel};
 use crate::aero::{drag_force, Atmosphere};
+use crate::config::GravityStages;
 use crate::config::{frames_of, AeroModelName, AttitudeActuators, PlantConfig, WindModelName};
-use crate::dynamics::{euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, State};
+use crate::dynamics::{
+    euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, Stage, State,
+};
 use crate::earth::{geodetic_lat_height, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR, WGS84_F};
-use crate::gravity::{gravity_gradient_torque, Gravity};
+use crate::gravity::{gravity_gradient_torque, Gravity, StageMemo};
 use crate::magnetic::Igrf;
 use crate::noise::GaussMarkov;
 use crate::rng::Streams;
@@ -17,15 +20,17 @@ use crate::wind::{WindModel, WindPoint};
 use crate::{SimError, EARTH_RATE};
 use dfac_ipc::{sensor_valid, CommandFrame, SensorFrame, TruthFrame, FRAME_PERIOD_S, N_MTA};
 
-/// A slowly varying environment quantity sampled every `interval` frames and extrapolated
-/// linearly from its last two samples in between (0 = not cached: evaluate every RK stage).
+/// A slowly varying environment quantity sampled every `interval` frames and extrapolated from
+/// its last samples in between: linearly from two (`order` 1) or by the parabola through three
+/// (`order` 2; error ~ h^3 d3f/dt3 instead of h^2 d2f/dt2, so a longer interval at the same
+/// error). `interval` 0 = not cached: evaluate every RK stage.
 #[derive(Clone, Copy, Debug)]
 struct Sampled<T> {
     interval: u64,
-    t_prev: f64,
-    v_prev: T,
-    t_last: f64,
-    v_last: T,
+    order: usize,
+    /// Sample times, oldest first (NaN: none yet).
+    t: [f64; 3],
+    v: [T; 3],
 }
 
 impl<T> Sampled<T>
@@ -36,33 +41,39 @@ where
         + core::ops::Add<Output = T>
         + core::ops::Mul<f64, Output = T>,
 {
-    /// Empty, refreshed every `interval` frames (0: not cached).
-    fn new(interval: u64) -> Self {
+    /// Empty, refreshed every `interval` frames (0: not cached), extrapolated at `order`.
+    fn new(interval: u64, order: usize) -> Self {
         Self {
             interval,
-            t_prev: 0.0,
-            v_prev: T::default(),
-            t_last: 0.0,
-            v_last: T::default(),
+            order,
+            t: [f64::NAN; 3],
+            v: [T::default(); 3],
         }
     }
 
     #[inline]
     fn at(&self, t: f64) -> T {
-        self.v_last
-            + (self.v_last - self.v_prev) * ((t - self.t_last) / (self.t_last - self.t_prev))
+        let [t0, t1, t2] = self.t;
+        let [v0, v1, v2] = self.v;
+        if self.order == 2 {
+            // Lagrange's parabola through the three samples.
+            let (a, b, c) = (t - t0, t - t1, t - t2);
+            v0 * (b * c / ((t0 - t1) * (t0 - t2)))
+                + v1 * (a * c / ((t1 - t0) * (t1 - t2)))
+                + v2 * (a * b / ((t2 - t0) * (t2 - t1)))
+        } else {
+            v2 + (v2 - v1) * ((t - t2) / (t2 - t1))
+        }
     }
 
-    /// Add a sample; one at the time of the last (predicted) sample replaces it.
+    /// Add a sample; one at the time of a held (predicted) sample replaces it.
     fn push(&mut self, t: f64, v: T) {
-        if t == self.t_last {
-            self.v_last = v;
+        if let Some(k) = self.t.iter().position(|&x| x == t) {
+            self.v[k] = v;
             return;
         }
-        self.t_prev = self.t_last;
-        self.v_prev = self.v_last;
-        self.t_last = t;
-        self.v_last = v;
+        self.t = [self.t[1], self.t[2], t];
+        self.v = [self.v[1], self.v[2], v];
     }
 }
 
@@ -161,7 +172,7 @@ pub struct AeroReference {
 /// measured by the bench, this only counts calls).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct FrameCost {
-    /// Gravity field evaluations.
+    /// Whole-field gravity evaluations (the closed-form central and J2 terms not counted).
     pub gravity_calls: u32,
     /// NRLMSISE-00 evaluations.
     pub density_calls: u32,
@@ -178,6 +189,8 @@ pub struct Plant {
     epoch: Epoch,
     theta0: f64,
     gravity: Gravity,
+    gravity_stages: GravityStages,
+    gravity_memo: StageMemo,
     atmosphere: Atmosphere,
     igrf: Igrf,
     mass: f64,
@@ -298,6 +311,7 @@ impl Plant {
         let w = r_b.transpose() * w_lorf + Vector3::from(sc.initial_rate_urad_s) * 1e-6;
 
         let dt = FRAME_PERIOD_S;
+        let order = cfg.integrator.cache_order as usize;
         let atm = &cfg.atmosphere;
         let ae = &cfg.aero;
         let aero = match ae.model {
@@ -332,11 +346,13 @@ impl Plant {
                         ae.energy_accommodation,
                         ae.wall_temperature_k,
                     )?,
-                    lin: Sampled::new(frames_of(
-                        "plant.aero.update_interval_s",
-                        ae.update_interval_s,
-                        true,
-                    )?),
+                    // Linear whatever the order: the samples follow the attitude's motion (the
+                    // tangent is taken at the sampled flow direction), which a parabola
+                    // through three of them amplifies (measured: scenarios/default.toml).
+                    lin: Sampled::new(
+                        frames_of("plant.aero.update_interval_s", ae.update_interval_s, true)?,
+                        1,
+                    ),
                 }
             }
         };
@@ -364,6 +380,8 @@ impl Plant {
             epoch,
             theta0,
             gravity,
+            gravity_stages: cfg.gravity.stages,
+            gravity_memo: StageMemo::default(),
             atmosphere: Atmosphere::new(atm.activity()),
             igrf,
             mass: sc.mass_kg,
@@ -388,18 +406,20 @@ impl Plant {
                 dt,
                 streams.gauss("atmosphere.variability"),
             ),
-            density: Sampled::new(density_interval),
-            gas: Sampled::new(density_interval),
-            wind_i: Sampled::new(frames_of(
-                "plant.wind.update_interval_s",
-                wc.update_interval_s,
-                true,
-            )?),
-            field: Sampled::new(frames_of(
-                "plant.magnetic.update_interval_s",
-                cfg.magnetic.update_interval_s,
-                true,
-            )?),
+            density: Sampled::new(density_interval, order),
+            gas: Sampled::new(density_interval, order),
+            wind_i: Sampled::new(
+                frames_of("plant.wind.update_interval_s", wc.update_interval_s, true)?,
+                order,
+            ),
+            field: Sampled::new(
+                frames_of(
+                    "plant.magnetic.update_interval_s",
+                    cfg.magnetic.update_interval_s,
+                    true,
+                )?,
+                order,
+            ),
             substeps: cfg.integrator.substeps,
             state: State { r, v, q: att, w },
             frame: 0,
@@ -412,14 +432,19 @@ impl Plant {
             earth_memo: [(f64::NAN, 0.0, 1.0); 2],
             geo_memo: (Vector3::repeat(f64::NAN), 0.0, 0.0),
         };
-        // Seed the extrapolating caches with samples at t0 and t0 + interval, the later one at a
-        // Taylor-predicted position (error ~ jerk h^3 / 6 ~ mm) and attitude (turned by the
-        // initial rate); the first refresh replaces it. Forward, not backward: a run starting
-        // at midnight would otherwise sample the previous day, where NRLMSISE-00's day-of-year
-        // terms jump. The order matters: the panels' linearisation reads the gas and the wind.
+        // Seed the extrapolating caches with samples at t0 and the next `order` refresh times,
+        // those at Taylor-predicted positions (error ~ jerk h^3 / 6, along track: ~2 m at 10 s,
+        // a density change of ~1e-7; radially h^4 n^4 r / 24 ~ 5 mm) and attitudes (turned by
+        // the initial rate); each refresh replaces its prediction. Forward, not backward: a
+        // run starting at midnight would otherwise sample the previous day, where
+        // NRLMSISE-00's day-of-year terms jump. The order matters: the panels' linearisation
+        // reads the gas and the wind.
         let s0 = plant.state;
-        let ahead_of = |interval: u64| {
-            let h = interval as f64 * dt;
+        let ahead_of = |frames: u64| {
+            let h = frames as f64 * dt;
+            if frames == 0 {
+                return (h, s0);
+            }
             let turned = s0.q * UnitQuaternion::from_scaled_axis(s0.w * h);
             (
                 h,
@@ -431,42 +456,40 @@ impl Plant {
                 },
             )
         };
+        let seeds =
+            |interval: u64, order: usize| (0..=order as u64).map(move |m| ahead_of(m * interval));
         if plant.density.interval > 0 {
-            let (h, ahead) = ahead_of(plant.density.interval);
-            if plant.needs_gas() {
-                for (t, st) in [(0.0, &s0), (h, &ahead)] {
+            let needs_gas = plant.needs_gas();
+            for (t, st) in seeds(plant.density.interval, order) {
+                if needs_gas {
                     let (d, gas) = plant.atmosphere_exact(t, &st.r);
                     plant.density.push(t, d);
                     plant.gas.push(t, gas);
+                } else {
+                    let d = plant.density_exact(t, &st.r);
+                    plant.density.push(t, d);
                 }
-            } else {
-                let (d0, d1) = (
-                    plant.density_exact(0.0, &r),
-                    plant.density_exact(h, &ahead.r),
-                );
-                plant.density.push(0.0, d0);
-                plant.density.push(h, d1);
             }
         }
         if plant.field.interval > 0 {
-            let (h, ahead) = ahead_of(plant.field.interval);
-            let (b0, b1) = (plant.field_exact(0.0, &r), plant.field_exact(h, &ahead.r));
-            plant.field.push(0.0, b0);
-            plant.field.push(h, b1);
+            for (t, st) in seeds(plant.field.interval, order) {
+                let b = plant.field_exact(t, &st.r);
+                plant.field.push(t, b);
+            }
         }
         if plant.wind.is_some() && plant.wind_i.interval > 0 {
-            let (h, ahead) = ahead_of(plant.wind_i.interval);
-            let (w0, w1) = (plant.wind_exact(0.0, &r), plant.wind_exact(h, &ahead.r));
-            plant.wind_i.push(0.0, w0);
-            plant.wind_i.push(h, w1);
+            for (t, st) in seeds(plant.wind_i.interval, order) {
+                let w = plant.wind_exact(t, &st.r);
+                plant.wind_i.push(t, w);
+            }
         }
         if let Aero::Panels { lin, .. } = &plant.aero {
             if lin.interval > 0 {
-                let (h, ahead) = ahead_of(lin.interval);
-                let (l0, l1) = (plant.linearise(0.0, &s0), plant.linearise(h, &ahead));
-                if let Aero::Panels { lin, .. } = &mut plant.aero {
-                    lin.push(0.0, l0);
-                    lin.push(h, l1);
+                for (t, st) in seeds(lin.interval, 1) {
+                    let l = plant.linearise(t, &st);
+                    if let Aero::Panels { lin, .. } = &mut plant.aero {
+                        lin.push(t, l);
+                    }
                 }
             }
         }
@@ -748,21 +771,28 @@ impl Plant {
         re * self.igrf.field_ef(&(re.transpose() * r), t / 86_400.0)
     }
 
-    /// Right-hand side at absolute time `t` for state `s`; accumulates frame means with weight
-    /// `wgt` (RK4 stage weight divided by the number of sub-steps).
+    /// Right-hand side at RK4 stage `stage`, absolute time `t`, for state `s`; accumulates frame
+    /// means with the stage's weight times `inv_sub` (1 / the number of sub-steps).
     #[inline]
     fn loads(
         &mut self,
+        stage: Stage,
         t: f64,
         s: &State,
         inp: &FrameInputs,
-        wgt: f64,
+        inv_sub: f64,
         means: &mut Means,
     ) -> Loads {
+        let wgt = stage.weight * inv_sub;
         let re = self.earth_rotation(t);
         let r_ef = re.transpose() * s.r;
-        let g = re * self.gravity.accel_ef(&r_ef);
-        self.cost.gravity_calls += 1;
+        let g = re
+            * self.gravity.accel_stage(
+                self.gravity_stages,
+                &mut self.gravity_memo,
+                stage.index,
+                &r_ef,
+            );
         let rb: Matrix3<f64> = s.q.to_rotation_matrix().into_inner();
         let rbt = rb.transpose();
 
@@ -879,13 +909,20 @@ impl Plant {
         let h = FRAME_PERIOD_S / self.substeps as f64;
         let inertia = self.inertia;
         let inv_sub = 1.0 / self.substeps as f64;
+        let evaluations = self.gravity_memo.evaluations;
         for k in 0..self.substeps {
             let ts = inp.t0 + k as f64 * h;
             let s = self.state;
-            self.state = rk4_step(&s, h, &inertia, |dt, st, w| {
-                self.loads(ts + dt, st, &inp, w * inv_sub, &mut means)
+            self.state = rk4_step(&s, h, &inertia, |stage, st| {
+                self.loads(stage, ts + stage.offset, st, &inp, inv_sub, &mut means)
             });
         }
+        self.cost.gravity_calls = match self.gravity_stages {
+            GravityStages::Every => 4 * self.substeps,
+            GravityStages::Reuse | GravityStages::Predicted => {
+                self.gravity_memo.evaluations.wrapping_sub(evaluations)
+            }
+        };
         self.frame += 1;
         let w_dot = (self.state.w - w0) / FRAME_PERIOD_S;
         self.sample(&means, &w_dot, ita, mta, true)
@@ -1143,6 +1180,30 @@ fn north_east(lat: f64, lon: f64) -> (Vector3<f64>, Vector3<f64>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn caches_extrapolate_lines_and_parabolas_exactly_and_replace_predictions() {
+        let f = |t: f64| 3.0 - 2.0 * t + 0.25 * t * t;
+        let mut quad = Sampled::<f64>::new(50, 2);
+        let mut lin = Sampled::<f64>::new(50, 1);
+        for t in [0.0, 5.0, 10.0] {
+            quad.push(t, f(t) + 1.0); // a prediction, replaced below
+            quad.push(t, f(t));
+            lin.push(t, 1.0 + 0.5 * t);
+        }
+        for t in [10.0, 12.5, 15.0] {
+            // Exact up to round-off of O(1) values (a few ulp).
+            assert!((quad.at(t) - f(t)).abs() < 1e-13, "{t}: {}", quad.at(t));
+            assert!((lin.at(t) - (1.0 + 0.5 * t)).abs() < 1e-13);
+        }
+        // Linear from the last two only: its error on a parabola is f''/2 (t - t1)(t - t2).
+        let mut lin = Sampled::<f64>::new(50, 1);
+        for t in [0.0, 5.0, 10.0] {
+            lin.push(t, f(t));
+        }
+        let miss = 0.5 / 2.0 * (15.0 - 5.0) * (15.0 - 10.0);
+        assert!((lin.at(15.0) - (f(15.0) - miss)).abs() < 1e-12);
+    }
 
     #[test]
     fn a_non_finite_state_is_named_with_its_frame() {

@@ -1,12 +1,15 @@
 //! Seeded random streams (ARCHITECTURE.md, Determinism).
 //!
-//! Each noise source draws from its own ChaCha8 stream whose key is SHA-256 of the run seed and
-//! a stable stream name, so adding or removing a source never changes the others, and the same
-//! seed gives bit-identical noise on any host.
+//! Each noise source draws from its own xoshiro256++ stream (Blackman & Vigna 2019) whose
+//! 256-bit state is SHA-256 of the run seed and a stable stream name, so adding or removing a
+//! source never changes the others, and the same seed gives bit-identical noise on any host.
+//! xoshiro256++ rather than a ChaCha stream: a noise source needs statistical quality, not
+//! unpredictability, and a draw costs a quarter of ChaCha8's (the fine model makes ~35 normal
+//! draws a frame; BENCHMARKS.md "Speed levers"). The normals are rand_distr's ziggurat.
 
 use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use sha2::{Digest, Sha256};
 
 /// Derives named streams from one run seed.
@@ -27,7 +30,7 @@ impl Streams {
         h.update(b"dfac-stream-v1\0");
         h.update(self.seed.to_le_bytes());
         h.update(name.as_bytes());
-        Gauss(ChaCha8Rng::from_seed(h.finalize().into()))
+        Gauss(Xoshiro256PlusPlus::from_seed(h.finalize().into()))
     }
 
     /// One sample uniform in [0, 1) from the stream called `name` (a constant of the run, e.g.
@@ -40,7 +43,7 @@ impl Streams {
 
 /// Standard normal samples from one stream.
 #[derive(Clone, Debug)]
-pub struct Gauss(ChaCha8Rng);
+pub struct Gauss(Xoshiro256PlusPlus);
 
 impl Gauss {
     /// Next N(0, 1) sample.

@@ -215,10 +215,11 @@ fn panel_linearisation_error_far_below_requirements() {
 
 #[test]
 fn wind_cache_error_far_below_requirements() {
-    // HWM93 evaluated every 1 s (the default) and extrapolated linearly in J2000 axes, against
-    // an evaluation at every RK stage; the panels exact in both, so only the wind differs.
-    // The wind changes over a few hundred km (tens of seconds): measured, 1 s gives 1.3e-11
-    // m/s^2 and 2.2e-11 rad/s^2, 2 s 5.3e-11 and 8.7e-11 (beyond the bound).
+    // HWM93 evaluated every 5 s (the default) and extrapolated in J2000 axes by the parabola
+    // through the last three samples (plant.integrator.cache_order 2), against an evaluation at
+    // every RK stage; the panels exact in both, so only the wind differs. The wind changes over
+    // a few hundred km (tens of seconds): measured, quadratic 5 s gives 1.8e-11 m/s^2 and
+    // 2.9e-11 rad/s^2, 10 s 1.4e-10 (beyond the bound); linear 1 s 1.3e-11, 2 s 5.3e-11.
     let mut cached = default_config();
     cached.aero.update_interval_s = 0.0;
     let mut exact = cached.clone();

@@ -16,7 +16,7 @@ mod common {
 }
 
 mod orbit {
-    use dfac_sim::config::{GravityConfig, GravityModelName};
+    use dfac_sim::config::{GravityConfig, GravityModelName, GravityStages};
     use dfac_sim::dynamics::{rk4_step, Inertia, Loads, State};
     use dfac_sim::gravity::Gravity;
     use nalgebra::{UnitQuaternion, Vector3};
@@ -49,7 +49,7 @@ mod orbit {
         let j = inertia();
         let h = 0.1;
         for _ in 0..864_000 {
-            s = rk4_step(&s, h, &j, |_, st, _| Loads {
+            s = rk4_step(&s, h, &j, |_, st| Loads {
                 accel: -MU * st.r / st.r.norm().powi(3),
                 torque: Vector3::zeros(),
             });
@@ -74,6 +74,7 @@ mod orbit {
             model: GravityModelName::JGM3,
             degree: 2,
             order: 0,
+            stages: GravityStages::Every,
         })
         .unwrap();
         // Zonal field only: axisymmetric, so Earth rotation does not matter (ITRF = J2000).
@@ -98,7 +99,7 @@ mod orbit {
                 ts.push(k as f64);
                 nodes.push(o);
             }
-            s = rk4_step(&s, h, &j, |_, st, _| Loads {
+            s = rk4_step(&s, h, &j, |_, st| Loads {
                 accel: grav.accel_ef(&st.r),
                 torque: Vector3::zeros(),
             });
@@ -129,6 +130,7 @@ mod orbit {
             model: GravityModelName::JGM3,
             degree: 10,
             order: 10,
+            stages: GravityStages::Every,
         })
         .unwrap();
         let r = R_E + 250e3;
@@ -171,7 +173,7 @@ mod attitude {
         let energy = |s: &State| 0.5 * s.w.dot(&(j.j * s.w));
         let (h0, e0) = (h_in(&s), energy(&s));
         for _ in 0..36_000 {
-            s = rk4_step(&s, 0.1, &j, |_, _, _| Loads {
+            s = rk4_step(&s, 0.1, &j, |_, _| Loads {
                 accel: Vector3::zeros(),
                 torque: Vector3::zeros(),
             });
@@ -361,9 +363,10 @@ mod plant {
 
     #[test]
     fn environment_cache_error_far_below_requirements() {
-        // Same seed: the noise is identical, so differences come from the 1 s extrapolated
-        // density, gas, field, wind and panel coefficients against evaluating all of them at
-        // every RK stage.
+        // Same seed: the noise is identical, so differences come from the cached density and
+        // gas (5 s), wind (5 s), field (2 s), all three extrapolated quadratically, and panel
+        // coefficients (2 s, linear) against evaluating all of them at every RK stage.
+        // Measured: 3.7e-11 m/s^2 with the caches at 1 s, linear (the earlier default).
         let mut exact = default_config();
         exact.atmosphere.update_interval_s = 0.0;
         exact.magnetic.update_interval_s = 0.0;
@@ -388,6 +391,50 @@ mod plant {
         // move any cell by more than 1 %.
         assert!(da < 8e-11, "max accel difference {da:e} m/s^2");
         assert!(dw < 8e-11, "max angular accel difference {dw:e} rad/s^2");
+        eprintln!("environment caches: {da:e} m/s^2, {dw:e} rad/s^2");
+    }
+
+    #[test]
+    fn gravity_stages_against_the_exact_setting_in_the_plant() {
+        // The default's stage sharing against the whole field at every stage, in the whole
+        // plant (attitude, drag, caches, noise of the same seed), 10 min; the cost counts too.
+        use dfac_sim::config::GravityStages;
+        let mut exact = default_config();
+        exact.gravity.stages = GravityStages::Every;
+        let mut reuse = default_config();
+        reuse.gravity.stages = GravityStages::Reuse;
+        assert_eq!(default_config().gravity.stages, GravityStages::Predicted);
+        let mut plants = [&default_config(), &reuse, &exact].map(|c| Plant::new(c, 9).unwrap());
+        let ita = plants[0].orbit_mean_drag();
+        let (mut dr, mut da, mut calls) = ([0.0f64; 2], [0.0f64; 2], [0u32; 3]);
+        for p in plants.iter_mut() {
+            p.initial();
+        }
+        for i in 0..6000u64 {
+            let t = plants.each_mut().map(|p| p.step(&cmd(i, ita)).1);
+            for (k, p) in plants.iter().enumerate() {
+                calls[k] += p.last_cost().gravity_calls;
+            }
+            for k in 0..2 {
+                for j in 0..3 {
+                    dr[k] = dr[k].max((t[k].position[j] - t[2].position[j]).abs());
+                    da[k] = da[k].max((t[k].accel_lorf[j] - t[2].accel_lorf[j]).abs());
+                }
+            }
+        }
+        eprintln!("gravity stages, 10 min: predicted, reuse {dr:?} m, {da:?} m/s^2, {calls:?}");
+        // The orbit test's bounds scaled to 10 min (1e-8 m there after 90 min), and the
+        // environment caches' force bound (100 times below TABLE 1's tightest band RMS).
+        for k in 0..2 {
+            assert!(dr[k] < 1e-8, "position difference {:e} m", dr[k]);
+            assert!(da[k] < 8e-11, "accel difference {:e} m/s^2", da[k]);
+        }
+        // 4 evaluations a step exact; reuse 3 (+1 the first step); predicted: the first step 4,
+        // the next two 3 (the history of four boundaries fills), then 1 a step and 2 more at
+        // every 16th (steps 18, 34, ..., 5986: 374 of them).
+        assert_eq!(calls[2], 4 * 6000);
+        assert_eq!(calls[1], 3 * 6000 + 1);
+        assert_eq!(calls[0], 4 + 2 * 3 + 5997 + 2 * 374);
     }
 }
 

@@ -3,7 +3,7 @@
 //! stream, so "the same physics" here means the same bits).
 #![forbid(unsafe_code)]
 
-use dfac_sim::config::{GravityConfig, GravityModelName};
+use dfac_sim::config::{GravityConfig, GravityModelName, GravityStages};
 use dfac_sim::gravity::Gravity;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -42,6 +42,7 @@ fn check(model: GravityModelName, degree: usize, order: usize, points: &[Vector3
         model,
         degree,
         order,
+        stages: GravityStages::Every,
     })
     .unwrap();
     for p in points {
@@ -65,6 +66,7 @@ fn own_evaluator_is_bit_identical_to_satkit() {
         model: GravityModelName::JGM3,
         degree: 10,
         order: 10,
+        stages: GravityStages::Every,
     })
     .unwrap();
     if !g.own_evaluator() {

@@ -5,15 +5,17 @@ use super::common::temp_dir;
 
 const BLESSED: &str = "tests/data/command_hash.txt";
 
-/// The blessed hash of the same run before the air came in (250 km, `high` activity, the box
-/// model, no wind): bc681fd's c7a8c277..., then 3ba9da5f... with the allocator that tries the
-/// whole force first (issue 21). The box path is the earlier code's, so with those settings
-/// the commands are still that run's, bit for bit: the plumbing (relative wind, truth and
-/// caches) has no side effect on the box physics.
-const BOX_WITHOUT_WIND: &str = "3ba9da5f7c980645d089d37a7a7a767a11f3a64ebbe31e7f0bba876f9ad95ce6";
+/// The blessed hash of the same run with the earlier model (250 km, `high` activity, the box
+/// model, no wind). Its history: bc681fd's c7a8c277..., 3ba9da5f... with the allocator that
+/// tries the whole force first (issue 21), adc790b5... with issue 22's speed levers (the
+/// integrator's compensated sums, the gravity stages predicted, the closed-form geodetic
+/// conversion, xoshiro256++ noise streams, quadratic environment caches). It
+/// guards the box path against side effects of the air's plumbing (relative wind, truth and
+/// caches), which must leave these settings' commands unchanged bit for bit.
+const BOX_WITHOUT_WIND: &str = "adc790b5658c6105c06b66020a67b08773e46862e5ee45b2a7be569f7cc1c6c5";
 
 #[test]
-fn the_box_without_wind_is_the_previous_physics_bit_for_bit() {
+fn the_box_without_wind_is_its_blessed_physics_bit_for_bit() {
     let scn = Scenario::load(
         Some((
             "[plant.orbit]\naltitude_km = 250.0\n",
