@@ -622,18 +622,14 @@ struct Shared<'a> {
 
 /// What running one case gave.
 enum Ended {
-    Complete(Box<runner::RunOutcome>, Box<dfac::report::Summary>),
+    Complete(Box<dfac::report::Analysed>),
     Failed(anyhow::Error),
     Panicked(String),
 }
 
-/// Run one case in this thread: the injected faults, the closed loop, its summary (no
-/// files).
-fn simulate(
-    c: &Campaign,
-    case: &Case,
-    dir: &Path,
-) -> anyhow::Result<(runner::RunOutcome, dfac::report::Summary)> {
+/// Run one case in this thread: the injected faults, the closed loop, its analysis (once; no
+/// file written yet).
+fn simulate(c: &Campaign, case: &Case, dir: &Path) -> anyhow::Result<dfac::report::Analysed> {
     if c.inject.panic.contains(&case.index) {
         panic!("injected panic in run {} (inject.panic)", case.index);
     }
@@ -647,8 +643,8 @@ fn simulate(
         progress: false,
     };
     let outcome = runner::closed_loop(&case.scenario, &opts)?;
-    let summary = dfac::report::summarise(&case.scenario, &outcome, RunKind::ClosedLoop)?;
-    Ok((outcome, summary))
+    // Analysed once: a kept run's folder is written from this analysis (`keep_folder`).
+    dfac::report::analyse(&case.scenario, &outcome, dir, RunKind::ClosedLoop)
 }
 
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
@@ -687,7 +683,7 @@ impl Shared<'_> {
         let scratch = run_dir(self.dir, i);
         let ended =
             match std::panic::catch_unwind(AssertUnwindSafe(|| simulate(c, &case, &scratch))) {
-                Ok(Ok((o, s))) => Ended::Complete(Box::new(o), Box::new(s)),
+                Ok(Ok(a)) => Ended::Complete(Box::new(a)),
                 Ok(Err(e)) => Ended::Failed(e),
                 Err(p) => Ended::Panicked(panic_message(p.as_ref())),
             };
@@ -705,8 +701,9 @@ impl Shared<'_> {
             digest: None,
         };
         match ended {
-            Ended::Complete(outcome, summary) => {
-                let m = Metrics::of(&summary);
+            Ended::Complete(analysed) => {
+                let summary = analysed.summary();
+                let m = Metrics::of(summary);
                 row.status = if m.table1_pass {
                     Status::Pass
                 } else {
@@ -733,8 +730,7 @@ impl Shared<'_> {
                 if worst || kept_failing {
                     self.keep_folder(i, |tmp| {
                         results::write(&tmp.join("scenario.toml"), case.scenario.to_toml())?;
-                        dfac::report::write(&case.scenario, &outcome, tmp, RunKind::ClosedLoop)?;
-                        Ok(())
+                        analysed.write(tmp)
                     })?;
                 }
                 row.metrics = Some(m);

@@ -55,16 +55,65 @@ fn inputs<'a>(
     (setup, input)
 }
 
-/// Analyse a run without writing any file: the summary alone (for a campaign's runs whose
-/// folders are not kept). The figures are rendered and dropped.
-pub fn summarise(scn: &Scenario, run: &RunOutcome, mode: RunKind) -> anyhow::Result<Summary> {
-    let (setup, input) = inputs(scn, run);
-    // No folder: nothing is rendered or written, and no telemetry.csv is found in it.
-    let nowhere = Path::new("/nonexistent/dfac-summary-only");
-    dfac_report::analyse(&setup, &input, nowhere, mode, None)
+/// A run analysed once, its files not yet written ([`analyse`]).
+pub struct Analysed {
+    summary: Summary,
+    rendering: dfac_report::Rendering,
+    timing_json: String,
+    report_md: String,
 }
 
-/// Analyse a run and write the report files into `out`.
+impl Analysed {
+    /// The run's summary.
+    pub fn summary(&self) -> &Summary {
+        &self.summary
+    }
+
+    /// Render and write the report files into `out` (figures, CSV, `summary.json`,
+    /// `timing.json`, `report.md`): what [`write`] writes, from the same analysis.
+    pub fn write(&self, out: &Path) -> anyhow::Result<()> {
+        self.rendering.write(out, write_file)?;
+        write_file(&out.join("timing.json"), self.timing_json.as_bytes())
+            .context("writing timing.json")?;
+        write_file(&out.join("report.md"), self.report_md.as_bytes()).context("writing report.md")
+    }
+}
+
+/// Analyse a run once, rendering nothing yet: a campaign judges every run and writes the
+/// folders of the kept ones from the same analysis. `out` is the folder the files are for.
+pub fn analyse(
+    scn: &Scenario,
+    run: &RunOutcome,
+    out: &Path,
+    mode: RunKind,
+) -> anyhow::Result<Analysed> {
+    let (setup, input) = inputs(scn, run);
+    let (summary, rendering) = dfac_report::analyse_deferred(&setup, &input, out, mode)?;
+    Ok(Analysed {
+        timing_json: serde_json::to_string_pretty(&run.timing)? + "\n",
+        report_md: report_md(&summary, run),
+        summary,
+        rendering,
+    })
+}
+
+/// `report.md`: [`markdown`] of the summary with the link and timing sections.
+fn report_md(summary: &Summary, run: &RunOutcome) -> String {
+    let mut md = markdown(summary);
+    if let Some(link) = &run.link {
+        md.push_str(&crate::link::link_section(link));
+    }
+    let title = match run.timing.clock {
+        dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
+        dfac_executive::ClockKind::Monotonic => "wall clock",
+    };
+    let who = if run.link.is_some() { "plant " } else { "" };
+    let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
+    md.push_str(&dfac_executive::markdown::timing_section(&run.timing));
+    md
+}
+
+/// Analyse a run and write the report files into `out`, each rendered as it is made.
 pub fn write(
     scn: &Scenario,
     run: &RunOutcome,
@@ -78,17 +127,7 @@ pub fn write(
         (serde_json::to_string_pretty(&run.timing)? + "\n").as_bytes(),
     )
     .context("writing timing.json")?;
-    let mut md = markdown(&summary);
-    if let Some(link) = &run.link {
-        md.push_str(&crate::link::link_section(link));
-    }
-    let title = match run.timing.clock {
-        dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
-        dfac_executive::ClockKind::Monotonic => "wall clock",
-    };
-    let who = if run.link.is_some() { "plant " } else { "" };
-    let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
-    md.push_str(&dfac_executive::markdown::timing_section(&run.timing));
-    write_file(&out.join("report.md"), md.as_bytes()).context("writing report.md")?;
+    write_file(&out.join("report.md"), report_md(&summary, run).as_bytes())
+        .context("writing report.md")?;
     Ok(summary)
 }

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use dfac_sim::envelope::{ita_envelope, ItaEnvelope, MARGIN};
+use dfac_sim::envelope::{ita_envelope_memo, ItaEnvelope, MARGIN};
 use dfac_sim::PlantConfig;
 use dfac_tasks::dfac::Counters;
 
@@ -44,7 +44,7 @@ impl Envelope {
         counters: Option<Counters>,
         frames: u64,
     ) -> anyhow::Result<Self> {
-        let model = ita_envelope(plant)?;
+        let model = ita_envelope_memo(plant)?;
         let n = c.drag_along.len().max(1) as f64;
         let ita_max = model.ita_range_n[1];
         let run_peak = c.drag_along.iter().copied().fold(0.0, f64::max);

@@ -303,14 +303,15 @@ fn pow2_floor(n: usize) -> usize {
 }
 
 /// Write a CSV of spectra: frequency then one column per series.
-fn write_psd_csv(
+fn write_psd_csv<H: AsRef<str>>(
     write: WriteFile,
     path: &Path,
-    header: &[&str],
+    header: &[H],
     freqs: &[f64],
     cols: &[Vec<f64>],
 ) -> anyhow::Result<()> {
     let mut s = String::with_capacity(freqs.len() * 16 * (cols.len() + 1));
+    let header: Vec<&str> = header.iter().map(|h| h.as_ref()).collect();
     s.push_str(&header.join(","));
     s.push('\n');
     for (k, f) in freqs.iter().enumerate() {
@@ -323,20 +324,70 @@ fn write_psd_csv(
     write(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
 }
 
+/// Where the analysis's figures and CSV go.
+#[derive(Clone, Copy)]
+enum Sink {
+    /// Rendered and written as they are made.
+    Write(WriteFile),
+    /// Kept unrendered for [`Rendering::write`] (a campaign's run, kept or not once judged).
+    Defer,
+    /// Neither: a summary only.
+    Nothing,
+}
+
+/// A figure or CSV of the analysis not yet rendered.
+enum Deferred {
+    Svg(String, Plot),
+    Csv(String, Vec<String>, Vec<f64>, Vec<Vec<f64>>),
+}
+
+/// The files of an analysis made by [`analyse_deferred`], rendered only if written: the
+/// figures' SVG and CSV text are most of the analysis time, and its spectra are computed once.
+pub struct Rendering {
+    items: Vec<Deferred>,
+    summary_json: String,
+}
+
+impl Rendering {
+    /// Render and write every figure, CSV and `summary.json` into `out` with `write`.
+    pub fn write(&self, out: &Path, write: WriteFile) -> anyhow::Result<()> {
+        for item in &self.items {
+            match item {
+                Deferred::Svg(name, plot) => {
+                    let path = out.join(name);
+                    plot.save(&path, write)
+                        .with_context(|| format!("writing {}", path.display()))?;
+                }
+                Deferred::Csv(name, header, freqs, cols) => {
+                    write_psd_csv(write, &out.join(name), header, freqs, cols)?;
+                }
+            }
+        }
+        write(&out.join("summary.json"), self.summary_json.as_bytes())
+            .context("writing summary.json")
+    }
+}
+
 struct Figures<'a> {
     out: &'a Path,
     requirements: Requirements,
-    /// None: a summary only; no figure or CSV is rendered (a campaign's run that is not kept).
-    write: Option<WriteFile>,
+    sink: Sink,
+    deferred: Vec<Deferred>,
     files: Vec<String>,
 }
 
 impl Figures<'_> {
     fn save(&mut self, name: &str, plot: &Plot) -> anyhow::Result<()> {
-        if let Some(write) = self.write {
-            let path = self.out.join(name);
-            plot.save(&path, write)
-                .with_context(|| format!("writing {}", path.display()))?;
+        match self.sink {
+            Sink::Write(write) => {
+                let path = self.out.join(name);
+                plot.save(&path, write)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            Sink::Defer => self
+                .deferred
+                .push(Deferred::Svg(name.to_string(), plot.clone())),
+            Sink::Nothing => {}
         }
         self.files.push(name.to_string());
         Ok(())
@@ -386,8 +437,15 @@ impl Figures<'_> {
         freqs: &[f64],
         cols: &[Vec<f64>],
     ) -> anyhow::Result<()> {
-        if let Some(write) = self.write {
-            write_psd_csv(write, &self.out.join(name), header, freqs, cols)?;
+        match self.sink {
+            Sink::Write(write) => write_psd_csv(write, &self.out.join(name), header, freqs, cols)?,
+            Sink::Defer => self.deferred.push(Deferred::Csv(
+                name.to_string(),
+                header.iter().map(|h| h.to_string()).collect(),
+                freqs.to_vec(),
+                cols.to_vec(),
+            )),
+            Sink::Nothing => {}
         }
         self.files.push(name.to_string());
         Ok(())
@@ -410,6 +468,31 @@ pub fn analyse<L: Clone + Serialize>(
     mode: RunKind,
     write: Option<WriteFile>,
 ) -> anyhow::Result<Summary<L>> {
+    match write {
+        Some(w) => Ok(analyse_into(scn, run, out, mode, Sink::Write(w))?.0),
+        None => Ok(analyse_into(scn, run, out, mode, Sink::Nothing)?.0),
+    }
+}
+
+/// [`analyse`] without writing anything: the summary, and the files it would write, rendered
+/// only when [`Rendering::write`] is called (`out` is the folder they are meant for: the
+/// files list names what is in it).
+pub fn analyse_deferred<L: Clone + Serialize>(
+    scn: &Setup<'_>,
+    run: &Run<'_, L>,
+    out: &Path,
+    mode: RunKind,
+) -> anyhow::Result<(Summary<L>, Rendering)> {
+    analyse_into(scn, run, out, mode, Sink::Defer)
+}
+
+fn analyse_into<L: Clone + Serialize>(
+    scn: &Setup<'_>,
+    run: &Run<'_, L>,
+    out: &Path,
+    mode: RunKind,
+    sink: Sink,
+) -> anyhow::Result<(Summary<L>, Rendering)> {
     // A run shorter than twice the transient keeps its second half.
     let transient_s = scn.config.transient_s.min(0.5 * run.sim_time_s);
     let skip = ((transient_s / dfac_ipc::FRAME_PERIOD_S).round() as usize)
@@ -435,7 +518,8 @@ pub fn analyse<L: Clone + Serialize>(
     let mut figs = Figures {
         out,
         requirements: scn.requirements,
-        write,
+        sink,
+        deferred: Vec::new(),
         files: vec!["scenario.toml".into()],
     };
     for f in ["telemetry.csv", "telemetry.parquet"] {
@@ -627,16 +711,20 @@ pub fn analyse<L: Clone + Serialize>(
             .context("evaluating the ITA envelope")?,
         acquisition: mode.closed().then(|| start_up(scn, run)),
         pil_link: run.link.cloned(),
-        files: figs.files,
+        files: std::mem::take(&mut figs.files),
     };
-    if let Some(write) = write {
-        write(
-            &out.join("summary.json"),
-            (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
-        )
-        .context("writing summary.json")?;
+    let summary_json = serde_json::to_string_pretty(&summary)? + "\n";
+    if let Sink::Write(write) = sink {
+        write(&out.join("summary.json"), summary_json.as_bytes())
+            .context("writing summary.json")?;
     }
-    Ok(summary)
+    Ok((
+        summary,
+        Rendering {
+            items: figs.deferred,
+            summary_json,
+        },
+    ))
 }
 
 /// Fig. 1 for the lateral drag (LORF y, z: what the MTAs cancel), and the air's statistics.

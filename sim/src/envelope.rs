@@ -49,6 +49,48 @@ fn drag_range(cfg: &PlantConfig, altitude_km: f64) -> Result<[f64; 2], SimError>
     Ok([lo, hi])
 }
 
+/// What [`ita_envelope`] reads of a scenario, as text: the epoch, orbit and gravity (the
+/// initial state), the atmosphere, wind and aerodynamic model (the drag) and the ITA's range.
+/// Not the spacecraft's mass or inertia, the sensors, the actuators' noise or the seed (the
+/// drag is a force along the orbit with the attitude on LORF, from a plant at seed 0).
+fn inputs(cfg: &PlantConfig) -> String {
+    format!(
+        "{:?}",
+        (
+            &cfg.epoch,
+            &cfg.orbit,
+            &cfg.gravity,
+            &cfg.atmosphere,
+            &cfg.wind,
+            &cfg.aero,
+            cfg.ita.thrust_range_mn,
+        )
+    )
+}
+
+/// Envelopes already evaluated in this process, by [`inputs`]: a campaign's runs share one
+/// when they differ only in what the envelope does not read (it is about a fifth of a 6 h
+/// run's cost). Cleared when full, so a campaign over many orbits stays bounded.
+static MEMO: std::sync::Mutex<Vec<(String, ItaEnvelope)>> = std::sync::Mutex::new(Vec::new());
+const MEMO_ENTRIES: usize = 64;
+
+/// [`ita_envelope`] through a process-wide memo of its inputs: the same bits.
+pub fn ita_envelope_memo(cfg: &PlantConfig) -> Result<ItaEnvelope, SimError> {
+    let key = inputs(cfg);
+    let memo = || MEMO.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((_, e)) = memo().iter().find(|(k, _)| *k == key) {
+        return Ok(*e);
+    }
+    // Outside the lock: two workers may both evaluate the same inputs once.
+    let e = ita_envelope(cfg)?;
+    let mut m = memo();
+    if m.len() >= MEMO_ENTRIES {
+        m.clear();
+    }
+    m.push((key, e));
+    Ok(e)
+}
+
 /// The envelope of scenario `cfg`: its drag range, and the lowest altitude that keeps the
 /// peak drag within (1 - [`MARGIN`]) of the ITA maximum (bisection: the density, and so the
 /// drag at every point of the day's ground track, falls monotonically with altitude).
@@ -86,4 +128,57 @@ pub fn ita_envelope(cfg: &PlantConfig) -> Result<ItaEnvelope, SimError> {
         inside,
         lowest_altitude_km: lowest,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_config() -> PlantConfig {
+        let t: toml::Table = toml::from_str(include_str!("../../scenarios/default.toml")).unwrap();
+        t["plant"].clone().try_into().unwrap()
+    }
+
+    #[test]
+    fn the_memo_keys_what_the_envelope_reads() {
+        let base = default_config();
+        // What a dispersion campaign varies and the envelope does not read: the same key, and
+        // (evaluated without the memo) the same envelope bit for bit.
+        let mut other = base.clone();
+        other.spacecraft.mass_kg = 1100.0;
+        other.spacecraft.inertia_kgm2[0] = 180.0;
+        other.ita.scale_factor = 0.97;
+        other.mta.scale_factors = [1.02; 8];
+        other.gradiometer.readout_time_constant_s *= 2.0;
+        assert_eq!(inputs(&base), inputs(&other));
+        let low = |c: &PlantConfig| {
+            let mut c = c.clone();
+            c.orbit.altitude_km = 400.0; // thin air: a short bisection keeps the test fast
+            c
+        };
+        assert_eq!(
+            ita_envelope(&low(&base)).unwrap(),
+            ita_envelope(&low(&other)).unwrap()
+        );
+        assert_eq!(
+            ita_envelope_memo(&low(&other)).unwrap(),
+            ita_envelope(&low(&base)).unwrap()
+        );
+        // What it reads: each changes the key.
+        let mut k = Vec::new();
+        for f in [
+            |c: &mut PlantConfig| c.orbit.altitude_km += 1.0,
+            |c: &mut PlantConfig| c.atmosphere.f107_daily = Some(180.0),
+            |c: &mut PlantConfig| c.wind.scale = 0.5,
+            |c: &mut PlantConfig| c.aero.energy_accommodation = 0.9,
+            |c: &mut PlantConfig| c.ita.thrust_range_mn[1] = 21.0,
+            |c: &mut PlantConfig| c.epoch = "2010-01-01T00:00:00Z".into(),
+            |c: &mut PlantConfig| c.gravity.degree = 12,
+        ] {
+            let mut c = base.clone();
+            f(&mut c);
+            k.push(inputs(&c));
+        }
+        assert!(k.iter().all(|x| *x != inputs(&base)));
+    }
 }
