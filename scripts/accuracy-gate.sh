@@ -3,17 +3,20 @@
 # the default scenario against scenarios/exact.toml (every lever at its exact setting), seeds
 # 1-5, whole 24 h runs, same seeds side by side. Fails unless every cell is within 0.3 dB and
 # every run's verdict (and every cell's pass) is the same.
+# GATE_REFERENCE=FILE compares against another overlay instead (e.g. one lever alone, or a
+# setting whose physics differs only in the last bits: the closed loop's own spread).
 # Usage: scripts/accuracy-gate.sh [SEEDS="1 2 3 4 5"]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seeds=${1:-"1 2 3 4 5"}
+reference=${GATE_REFERENCE:-scenarios/exact.toml}
 cargo build --release -q
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 for seed in $seeds; do
   # exit 1 is a verdict (a missed cell), not a failure of the run: the comparison judges it.
   target/release/dfac run --quiet --telemetry-every 0 --seed "$seed" --out "$out/default-$seed" >/dev/null 2>&1 || true
-  target/release/dfac run --quiet --telemetry-every 0 --seed "$seed" --scenario scenarios/exact.toml \
+  target/release/dfac run --quiet --telemetry-every 0 --seed "$seed" --scenario "$reference" \
     --out "$out/exact-$seed" >/dev/null 2>&1 || true
 done
 python3 - "$out" $seeds <<'PY'

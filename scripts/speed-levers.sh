@@ -3,8 +3,11 @@
 #  1. instructions per plant frame (callgrind, inclusive in `Plant::step`, 120 s run / 1200
 #     frames; deterministic) of OLD_REV's default, of this tree with every lever off (the
 #     old settings) and with each keyed lever alone, and of this tree's default;
-#  2. the 24 h default run, OLD_REV's build and this tree's alternating, ROUNDS rounds (default
-#     5): the simulation loop (summary.json wall_time_s) and the whole command, medians and the
+#  2. the plant alone in CPU time: `sim/examples/frames.rs` (the default plant open loop) of
+#     both builds, alternating, ROUNDS rounds (default 5), 20,000 and 220,000 frames: the
+#     difference over 200,000 frames is the frame (start-up cancels); medians and the ratio;
+#  3. the 24 h default run, OLD_REV's build and this tree's alternating, ROUNDS rounds: the
+#     simulation loop (summary.json wall_time_s) and the whole command, medians and the
 #     new / old ratio of the medians.
 # Usage: scripts/speed-levers.sh OLD_REV [ROUNDS]
 # Env: SPEED_OLD_TARGET (cargo target dir for OLD_REV, default target/speed-old).
@@ -25,10 +28,14 @@ cleanup() {
 trap cleanup EXIT
 git worktree add --quiet --detach "$tmp/old-src" "$old_rev"
 echo "== building ${old_rev:0:12} into $old_tgt and this tree" >&2
-(cd "$tmp/old-src" && CARGO_TARGET_DIR=$old_tgt cargo build --release -q --bin dfac)
+(cd "$tmp/old-src" && CARGO_TARGET_DIR=$old_tgt cargo build --release -q --bin dfac &&
+  CARGO_TARGET_DIR=$old_tgt cargo build --release -q -p dfac-sim --example frames)
 cargo build --release -q --bin dfac
+cargo build --release -q -p dfac-sim --example frames
 old=$old_tgt/release/dfac
 new=$PWD/target/release/dfac
+old_frames=$old_tgt/release/examples/frames
+new_frames=$PWD/target/release/examples/frames
 
 # Overlays on the default scenario. "off": the settings of the code before the levers.
 off='[plant.gravity]
@@ -75,6 +82,26 @@ printf '| build and setting | instructions / plant frame | vs %s |\n|---|---|---
 for c in "${configs[@]}"; do
   python3 -c "print(f'| ${name[$c]} | {${instr[$c]}:,} | {${instr[$c]}/${instr[old]}:.3f} |')"
 done
+
+declare -A per_frame
+# CPU seconds (user + system) of one command: steadier than its wall time on a shared host.
+secs() { local TIMEFORMAT='%3U %3S' t; t=$( { time "$@" >/dev/null; } 2>&1 ); python3 -c "print(sum(map(float, '$t'.split())))"; }
+for r in $(seq "$rounds"); do
+  for v in old new; do
+    f=$old_frames; [[ $v == new ]] && f=$new_frames
+    a=$(secs "$f" 20000)
+    b=$(secs "$f" 220000)
+    per_frame[$v]+="$(python3 -c "print(($b - $a) / 200000 * 1e6)") "
+  done
+done
+python3 - "${per_frame[old]}" "${per_frame[new]}" "$rounds" "${old_rev:0:7}" <<'PY'
+import statistics as st, sys
+o, n = ([float(x) for x in a.split()] for a in sys.argv[1:3])
+print(f"\nThe plant alone (sim/examples/frames.rs), {sys.argv[3]} alternating rounds, us per frame: "
+      f"old {[round(x, 3) for x in o]}, new {[round(x, 3) for x in n]}\n")
+print(f"| measure | {sys.argv[4]} | this tree | new / old |\n|---|---|---|---|")
+print(f"| plant frame, CPU time | {st.median(o):.3f} us | {st.median(n):.3f} us | {st.median(n) / st.median(o):.3f} |")
+PY
 
 declare -A loop proc
 for r in $(seq "$rounds"); do

@@ -70,7 +70,7 @@ impl Analysed {
     }
 
     /// Render and write the report files into `out` (figures, CSV, `summary.json`,
-    /// `timing.json`, `report.md`): what [`write`] writes, from the same analysis.
+    /// `timing.json`, `report.md`): what [`write()`] writes, from the same analysis.
     pub fn write(&self, out: &Path) -> anyhow::Result<()> {
         self.rendering.write(out, write_file)?;
         write_file(&out.join("timing.json"), self.timing_json.as_bytes())

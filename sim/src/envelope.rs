@@ -70,25 +70,38 @@ fn inputs(cfg: &PlantConfig) -> String {
 
 /// Envelopes already evaluated in this process, by [`inputs`]: a campaign's runs share one
 /// when they differ only in what the envelope does not read (it is about a fifth of a 6 h
-/// run's cost). Cleared when full, so a campaign over many orbits stays bounded.
-static MEMO: std::sync::Mutex<Vec<(String, ItaEnvelope)>> = std::sync::Mutex::new(Vec::new());
+/// run's cost). One slot per inputs: a worker wanting an envelope another is evaluating waits
+/// for it instead of evaluating it again; other inputs go on in parallel. Cleared when full,
+/// so a campaign over many orbits stays bounded.
+type Slot = std::sync::Arc<std::sync::Mutex<Option<ItaEnvelope>>>;
+static MEMO: std::sync::Mutex<Vec<(String, Slot)>> = std::sync::Mutex::new(Vec::new());
 const MEMO_ENTRIES: usize = 64;
 
 /// [`ita_envelope`] through a process-wide memo of its inputs: the same bits.
 pub fn ita_envelope_memo(cfg: &PlantConfig) -> Result<ItaEnvelope, SimError> {
     let key = inputs(cfg);
-    let memo = || MEMO.lock().unwrap_or_else(|p| p.into_inner());
-    if let Some((_, e)) = memo().iter().find(|(k, _)| *k == key) {
-        return Ok(*e);
+    let slot = {
+        let mut m = MEMO.lock().unwrap_or_else(|p| p.into_inner());
+        match m.iter().find(|(k, _)| *k == key) {
+            Some((_, s)) => s.clone(),
+            None => {
+                if m.len() >= MEMO_ENTRIES {
+                    m.clear();
+                }
+                let s = Slot::default();
+                m.push((key, s.clone()));
+                s
+            }
+        }
+    };
+    let mut e = slot.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some(e) = *e {
+        return Ok(e);
     }
-    // Outside the lock: two workers may both evaluate the same inputs once.
-    let e = ita_envelope(cfg)?;
-    let mut m = memo();
-    if m.len() >= MEMO_ENTRIES {
-        m.clear();
-    }
-    m.push((key, e));
-    Ok(e)
+    // An error leaves the slot empty: the next run with these inputs tries (and says) again.
+    let v = ita_envelope(cfg)?;
+    *e = Some(v);
+    Ok(v)
 }
 
 /// The envelope of scenario `cfg`: its drag range, and the lowest altitude that keeps the
