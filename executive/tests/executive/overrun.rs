@@ -1,8 +1,10 @@
 //! An injected overrun on the wall clock is detected, counted and handled by each policy.
 //!
-//! At a 1 ms period, the task burns 2.5 ms of wall time in frame 5, so when frame 5 ends the
-//! releases of frames 6 and 7 have both passed, whatever the load (a loaded machine only makes
-//! things later). The assertions are on structure and lower bounds, never on speed.
+//! At a 1 ms period, the task burns 2.5 ms of wall time in the first frame it runs from frame 5
+//! on (frame b), so when frame b ends the releases of frames b + 1 and b + 2 have both passed,
+//! whatever the load (a loaded machine only makes things later). Not frame 5 itself: on a loaded
+//! machine an earlier preemption can make the executive skip frame 5 before any burn. The
+//! assertions are on structure and lower bounds, never on speed.
 
 use crate::burn;
 use dfac_executive::telemetry::{self, Event};
@@ -13,10 +15,15 @@ use std::time::Duration;
 
 const BURN_FRAME: u64 = 5;
 
-fn run(policy: OverrunPolicy) -> (Vec<FrameOutcome>, dfac_executive::Counters, Vec<Event>) {
+/// The frames run, the counters, the telemetry events and the frame that burned.
+type Ran = (Vec<FrameOutcome>, dfac_executive::Counters, Vec<Event>, u64);
+
+fn run(policy: OverrunPolicy) -> Ran {
     let _wall = crate::wall_clock();
+    let burned = std::cell::Cell::new(None);
     let mut task = |frame: u64, _: &mut ()| {
-        if frame == BURN_FRAME {
+        if frame >= BURN_FRAME && burned.get().is_none() {
+            burned.set(Some(frame));
             burn(2_500_000);
         }
     };
@@ -42,7 +49,9 @@ fn run(policy: OverrunPolicy) -> (Vec<FrameOutcome>, dfac_executive::Counters, V
     assert_eq!(c.frames, out.len() as u64);
     assert!(c.overruns >= 1);
     let events = std::iter::from_fn(|| rx.try_recv()).collect();
-    (out, c, events)
+    drop(exec);
+    let b = burned.get().expect("a frame from 5 on ran and burned");
+    (out, c, events, b)
 }
 
 fn frame(out: &[FrameOutcome], k: u64) -> Option<&FrameOutcome> {
@@ -51,28 +60,28 @@ fn frame(out: &[FrameOutcome], k: u64) -> Option<&FrameOutcome> {
 
 #[test]
 fn skip_drops_the_passed_releases() {
-    let (out, c, _) = run(OverrunPolicy::Skip);
-    let f5 = frame(&out, BURN_FRAME).expect("frame 5 ran");
+    let (out, c, _, b) = run(OverrunPolicy::Skip);
+    let f5 = frame(&out, b).expect("the burning frame ran");
     assert!(f5.overrun && f5.response_ns >= 2_500_000, "{f5:?}");
     assert!(f5.skipped_after >= 2, "{f5:?}");
-    assert!(frame(&out, 6).is_none() && frame(&out, 7).is_none());
-    let next = out.iter().position(|o| o.frame == BURN_FRAME).unwrap() + 1;
-    assert_eq!(out[next].frame, BURN_FRAME + 1 + f5.skipped_after);
+    assert!(frame(&out, b + 1).is_none() && frame(&out, b + 2).is_none());
+    let next = out.iter().position(|o| o.frame == b).unwrap() + 1;
+    assert_eq!(out[next].frame, b + 1 + f5.skipped_after);
     assert_eq!(c.late, 0, "skip never runs a frame late");
     assert!(c.skipped >= 2);
 }
 
 #[test]
 fn catch_up_runs_the_passed_frames_late() {
-    let (out, c, events) = run(OverrunPolicy::CatchUp { max: 10 });
-    let f5 = frame(&out, BURN_FRAME).unwrap();
+    let (out, c, events, b) = run(OverrunPolicy::CatchUp { max: 10 });
+    let f5 = frame(&out, b).unwrap();
     assert!(f5.overrun && f5.skipped_after == 0, "{f5:?}");
-    for k in [6, 7] {
+    for k in [b + 1, b + 2] {
         let f = frame(&out, k).expect("caught up");
         assert!(f.late, "{f:?}");
         assert!(f.latency_ns() > 0);
     }
-    // Frame 6 ends after frame 7's release: two overruns at least, one log event.
+    // Frame b + 1 ends after frame b + 2's release: two overruns at least, one log event.
     assert!(c.overruns >= 2 && c.late >= 2, "{c:?}");
     let overrun_events = events
         .iter()
@@ -88,10 +97,10 @@ fn catch_up_runs_the_passed_frames_late() {
 
 #[test]
 fn catch_up_is_capped() {
-    let (out, c, _) = run(OverrunPolicy::CatchUp { max: 1 });
-    let f6 = frame(&out, 6).expect("one frame caught up");
+    let (out, c, _, b) = run(OverrunPolicy::CatchUp { max: 1 });
+    let f6 = frame(&out, b + 1).expect("one frame caught up");
     assert!(f6.late && f6.overrun && f6.skipped_after >= 1, "{f6:?}");
-    assert!(frame(&out, 7).is_none(), "the cap skips the rest");
+    assert!(frame(&out, b + 2).is_none(), "the cap skips the rest");
     assert!(
         out.windows(2).all(|w| !(w[0].late && w[1].late)),
         "never more than 1 late frame in a row"
