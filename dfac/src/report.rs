@@ -73,10 +73,14 @@ impl Analysed {
     /// `timing.json`, `report.md`): what [`write()`] writes, from the same analysis.
     pub fn write(&self, out: &Path) -> anyhow::Result<()> {
         self.rendering.write(out, write_file)?;
-        write_file(&out.join("timing.json"), self.timing_json.as_bytes())
-            .context("writing timing.json")?;
-        write_file(&out.join("report.md"), self.report_md.as_bytes()).context("writing report.md")
+        write_timing_and_report(out, &self.timing_json, &self.report_md)
     }
+}
+
+/// `timing.json` and `report.md`, after the analysis's own files.
+fn write_timing_and_report(out: &Path, timing_json: &str, report_md: &str) -> anyhow::Result<()> {
+    write_file(&out.join("timing.json"), timing_json.as_bytes()).context("writing timing.json")?;
+    write_file(&out.join("report.md"), report_md.as_bytes()).context("writing report.md")
 }
 
 /// Analyse a run once, rendering nothing yet: a campaign judges every run and writes the
@@ -122,12 +126,7 @@ pub fn write(
 ) -> anyhow::Result<Summary> {
     let (setup, input) = inputs(scn, run);
     let summary = dfac_report::analyse(&setup, &input, out, mode, Some(write_file))?;
-    write_file(
-        &out.join("timing.json"),
-        (serde_json::to_string_pretty(&run.timing)? + "\n").as_bytes(),
-    )
-    .context("writing timing.json")?;
-    write_file(&out.join("report.md"), report_md(&summary, run).as_bytes())
-        .context("writing report.md")?;
+    let timing_json = serde_json::to_string_pretty(&run.timing)? + "\n";
+    write_timing_and_report(out, &timing_json, &report_md(&summary, run))?;
     Ok(summary)
 }

@@ -133,8 +133,7 @@ impl Gravity {
                 memo.since_refresh += 1;
                 memo.predicting = memo.history_len >= 4 && memo.since_refresh < DERIVATIVE_REFRESH;
                 if memo.predicting {
-                    memo.mid = midpoint(&memo.history);
-                    memo.mid - memo.derivative.1 * 0.5
+                    midpoint(&memo.history) - memo.derivative.1 * 0.5
                 } else {
                     rest(memo)
                 }
@@ -213,9 +212,8 @@ pub struct StageMemo {
     /// of consecutive steps.
     history: [Vector3<f64>; 4],
     history_len: usize,
-    /// Whether this step predicts stages 2 and 3, and its midpoint value.
+    /// Whether this step predicts stages 2 and 3.
     predicting: bool,
-    mid: Vector3<f64>,
     /// Whole-field evaluations made through the memo (for frame costs).
     pub evaluations: u32,
 }
@@ -231,7 +229,6 @@ impl Default for StageMemo {
             history: [nan; 4],
             history_len: 0,
             predicting: false,
-            mid: nan,
             evaluations: 0,
         }
     }
