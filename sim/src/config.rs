@@ -101,6 +101,10 @@ pub struct GravityConfig {
     pub order: usize,
     /// How the RK4 stages evaluate the field (see [`GravityStages`]).
     pub stages: GravityStages,
+    /// With `predicted`: steps between evaluations of the rest at stage 4 (the step boundary),
+    /// the cubic through the last four evaluations in between (1..=4; 1: every step; see
+    /// [`crate::gravity::StageMemo::new`]).
+    pub boundary_every: u32,
 }
 
 /// How the RK4 stages of a step evaluate the gravity field (`plant.gravity.stages`). The
@@ -119,7 +123,8 @@ pub enum GravityStages {
     /// boundaries (the trajectory at mid-step), minus and plus half the rest's change along the
     /// stage 2 -> 3 displacement (the two stages sit about h^2 g / 8 inside and outside the
     /// trajectory), that change measured every [`crate::gravity::DERIVATIVE_REFRESH`] steps by
-    /// evaluating both. Only stage 4 evaluates otherwise: 1.125 a step.
+    /// evaluating both. Only stage 4 evaluates otherwise, every `boundary_every` steps (the
+    /// cubic through the last four evaluations in between): 1.125 a step at 1, 0.375 at 4.
     Predicted,
 }
 
@@ -658,6 +663,16 @@ impl PlantConfig {
                 "plant.gravity.order",
                 g.order,
                 format!("must be in [0, degree = {}]", g.degree),
+            ));
+        }
+        if !(1..=crate::gravity::MAX_BOUNDARY_EVERY).contains(&g.boundary_every) {
+            return Err(SimError::config(
+                "plant.gravity.boundary_every",
+                g.boundary_every,
+                format!(
+                    "must be in [1, {}] steps",
+                    crate::gravity::MAX_BOUNDARY_EVERY
+                ),
             ));
         }
         let a = &self.atmosphere;

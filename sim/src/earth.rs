@@ -171,6 +171,15 @@ pub fn geodetic(r: &Vector3<f64>) -> (f64, f64, f64) {
 /// (test `closed_form_geodetic_matches_the_iteration`), at a fifth of its cost.
 #[inline]
 pub fn geodetic_lat_height(r: &Vector3<f64>) -> (f64, f64) {
+    let (lat, h, _) = geodetic_lat_height_sin_cos(r);
+    (lat, h)
+}
+
+/// [`geodetic_lat_height`] with the latitude's sine and cosine, which the closed form has
+/// without trigonometry: lat = 2 atan2(z, d + hypot(d, z)) is the half-angle form of
+/// atan2(z, d), so sin lat = z / hypot(d, z) and cos lat = d / hypot(d, z) (to rounding).
+#[inline]
+pub fn geodetic_lat_height_sin_cos(r: &Vector3<f64>) -> (f64, f64, (f64, f64)) {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let e4 = e2 * e2;
     let a2 = R_EQUATOR * R_EQUATOR;
@@ -188,7 +197,7 @@ pub fn geodetic_lat_height(r: &Vector3<f64>) -> (f64, f64) {
     let dz = (d * d + r.z * r.z).sqrt();
     let lat = 2.0 * r.z.atan2(d + dz);
     let h = (k + e2 - 1.0) / k * dz;
-    (lat, h)
+    (lat, h, (r.z / dz, d / dz))
 }
 
 /// The geodetic latitude and height by fixed-point iteration on the latitude (at most ten
@@ -218,6 +227,31 @@ pub fn geodetic_lat_height_iterated(r: &Vector3<f64>) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_latitudes_sine_and_cosine_are_its_own() {
+        for (x, y, z) in [
+            (6.6e6, 1.0e5, 2.0e5),
+            (-1.2e6, 3.0e6, -5.7e6),
+            (7.7e5, -2.0e4, 6.58e6),
+            (4.0e6, 4.0e6, 0.0),
+        ] {
+            let r = Vector3::new(x, y, z);
+            let (lat, h, (s, c)) = geodetic_lat_height_sin_cos(&r);
+            assert_eq!((lat, h), geodetic_lat_height(&r));
+            // Two roundings each against libm's sin and cos of the same latitude.
+            assert!(
+                (s - lat.sin()).abs() < 4.0 * f64::EPSILON,
+                "{s} vs {}",
+                lat.sin()
+            );
+            assert!(
+                (c - lat.cos()).abs() < 4.0 * f64::EPSILON,
+                "{c} vs {}",
+                lat.cos()
+            );
+        }
+    }
 
     #[test]
     fn epoch_parse_and_calendar() {

@@ -125,6 +125,8 @@ impl Gravity {
                     let v = rest(memo);
                     memo.history = [v; 4];
                     memo.history_len = 1;
+                    memo.sparse_len = 0;
+                    memo.push_sparse(v);
                     v
                 }
             }
@@ -152,6 +154,23 @@ impl Gravity {
                     let v = rest(memo);
                     memo.derivative = (d, v - memo.second.1);
                     memo.since_refresh = 0;
+                    v
+                }
+            }
+            // Stage 4, between the evaluations `boundary_every` apart: the cubic through the
+            // last four of them.
+            3 if predicting && memo.boundary_every > 1 => {
+                memo.since_sparse += 1;
+                if memo.sparse_len >= 4 && memo.since_sparse < memo.boundary_every {
+                    beyond(
+                        &memo.sparse,
+                        memo.since_sparse as f64 / memo.boundary_every as f64,
+                    )
+                } else {
+                    let v = rest(memo);
+                    if memo.since_sparse >= memo.boundary_every {
+                        memo.push_sparse(v);
+                    }
                     v
                 }
             }
@@ -197,6 +216,25 @@ fn midpoint(h: &[Vector3<f64>; 4]) -> Vector3<f64> {
     h[0] * -0.3125 + h[1] * 1.3125 + h[2] * -2.1875 + h[3] * 2.1875
 }
 
+/// The cubic through the rest at four evaluations `k` steps apart (oldest first), `x k` steps
+/// beyond the last (0 < x < 1): Lagrange's weights for nodes -3, -2, -1, 0 at x. Its error is
+/// below (k h)^4 |d4/dt4| (the node polynomial over 4! is at most 1 there): ~1e-16 m/s^2 at
+/// degree 10 and k h = 0.4 s (the rest varies on ~90 s along the orbit), 2e-11 at degree 70
+/// (on ~12 s; test orbit_reference).
+#[inline]
+fn beyond(e: &[Vector3<f64>; 4], x: f64) -> Vector3<f64> {
+    let (a, b, c, d) = (x + 3.0, x + 2.0, x + 1.0, x);
+    e[0] * (-b * c * d / 6.0)
+        + e[1] * (a * c * d / 2.0)
+        + e[2] * (-a * b * d / 2.0)
+        + e[3] * (a * b * c / 6.0)
+}
+
+/// The longest `plant.gravity.boundary_every`, for every degree the scenario takes: at 4 steps
+/// a 70x70 orbit stays 0.08 um from the exact setting's after a revolution (stage force error
+/// 2.1e-11 m/s^2); at 8 it is 1.7 um off (test orbit_reference).
+pub const MAX_BOUNDARY_EVERY: u32 = 4;
+
 /// The rest of the field (beyond the central term and J2) at the stages that keep it, for
 /// [`Gravity::accel_stage`].
 #[derive(Clone, Copy, Debug)]
@@ -214,14 +252,35 @@ pub struct StageMemo {
     history_len: usize,
     /// Whether this step predicts stages 2 and 3.
     predicting: bool,
+    /// Steps between evaluations of the rest at stage 4 (`predicted`; 1: every step).
+    boundary_every: u32,
+    /// The rest at the last four of those evaluations, oldest first, how many are of this run
+    /// of consecutive steps, and the steps since the last.
+    sparse: [Vector3<f64>; 4],
+    sparse_len: usize,
+    since_sparse: u32,
     /// Whole-field evaluations made through the memo (for frame costs).
     pub evaluations: u32,
 }
 
 impl Default for StageMemo {
+    /// Stage 4 evaluated at every step.
     fn default() -> Self {
+        Self::new(1)
+    }
+}
+
+impl StageMemo {
+    /// A memo whose `predicted` setting evaluates the rest at stage 4 every `boundary_every`
+    /// steps (1..=[`MAX_BOUNDARY_EVERY`], validated by the scenario) and takes it in between
+    /// from the cubic through the last four evaluations.
+    pub fn new(boundary_every: u32) -> Self {
         let nan = Vector3::repeat(f64::NAN);
         Self {
+            boundary_every: boundary_every.max(1),
+            sparse: [nan; 4],
+            sparse_len: 0,
+            since_sparse: 0,
             last: (nan, nan),
             second: (nan, nan),
             derivative: (nan, nan),
@@ -231,6 +290,17 @@ impl Default for StageMemo {
             predicting: false,
             evaluations: 0,
         }
+    }
+
+    /// Record an evaluation of the rest at a step boundary as the newest of the four.
+    fn push_sparse(&mut self, v: Vector3<f64>) {
+        if self.sparse_len == 0 {
+            self.sparse = [v; 4];
+        } else {
+            self.sparse = [self.sparse[1], self.sparse[2], self.sparse[3], v];
+        }
+        self.sparse_len = (self.sparse_len + 1).min(4);
+        self.since_sparse = 0;
     }
 }
 

@@ -10,7 +10,10 @@ use crate::config::{frames_of, AeroModelName, AttitudeActuators, PlantConfig, Wi
 use crate::dynamics::{
     euler_zyx, lorf, orbit_rate, rk4_step, rot_zyx, Inertia, Loads, Stage, State,
 };
-use crate::earth::{geodetic_lat_height, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR, WGS84_F};
+use crate::earth::{
+    geodetic_lat_height, geodetic_lat_height_sin_cos, r_earth, r_earth_sin_cos, Epoch, R_EQUATOR,
+    WGS84_F,
+};
 use crate::gravity::{gravity_gradient_torque, Gravity, StageMemo};
 use crate::magnetic::Igrf;
 use crate::noise::GaussMarkov;
@@ -31,6 +34,10 @@ struct Sampled<T> {
     /// Sample times, oldest first (NaN: none yet).
     t: [f64; 3],
     v: [T; 3],
+    /// The last extrapolation and its time (NaN: none since the last sample): a frame asks at
+    /// t_i, twice at t_i + h/2 (RK4 stages 2 and 3), twice at t_{i+1} (stage 4 and the sample)
+    /// and the next frame's stage 1 again at t_{i+1}; a hit is the same arithmetic's bits.
+    memo: (f64, T),
 }
 
 impl<T> Sampled<T>
@@ -48,13 +55,25 @@ where
             order,
             t: [f64::NAN; 3],
             v: [T::default(); 3],
+            memo: (f64::NAN, T::default()),
         }
     }
 
     #[inline]
-    fn at(&self, t: f64) -> T {
+    fn at(&mut self, t: f64) -> T {
+        if self.memo.0 == t {
+            return self.memo.1;
+        }
+        let v = self.extrapolate(t);
+        self.memo = (t, v);
+        v
+    }
+
+    #[inline]
+    fn extrapolate(&self, t: f64) -> T {
         let [t0, t1, t2] = self.t;
-        let [v0, v1, v2] = self.v;
+        let [v0, v1, v2] = &self.v;
+        let (v0, v1, v2) = (*v0, *v1, *v2);
         if self.order == 2 {
             // Lagrange's parabola through the three samples.
             let (a, b, c) = (t - t0, t - t1, t - t2);
@@ -68,6 +87,7 @@ where
 
     /// Add a sample; one at the time of a held (predicted) sample replaces it.
     fn push(&mut self, t: f64, v: T) {
+        self.memo.0 = f64::NAN;
         if let Some(k) = self.t.iter().position(|&x| x == t) {
             self.v[k] = v;
             return;
@@ -381,7 +401,7 @@ impl Plant {
             theta0,
             gravity,
             gravity_stages: cfg.gravity.stages,
-            gravity_memo: StageMemo::default(),
+            gravity_memo: StageMemo::new(cfg.gravity.boundary_every),
             atmosphere: Atmosphere::new(atm.activity()),
             igrf,
             mass: sc.mass_kg,
@@ -741,7 +761,7 @@ impl Plant {
             let speed = v_rel_b.norm();
             (-v_rel_b / speed, speed, 0.5 * rho * speed * speed)
         };
-        match (&self.aero, gas) {
+        match (&mut self.aero, gas) {
             (Aero::Box { cd, areas, cop }, _) => {
                 let f = drag_force(rho, *cd, areas, v_rel_b);
                 (f, cop.cross(&f))
@@ -996,7 +1016,7 @@ impl Plant {
         let delta_omega = s.w - rb.transpose() * (w_o * r_o.column(1).into_owned());
         let euler = euler_zyx(&(r_o.transpose() * rb));
         let r_ef = self.earth_rotation(t).transpose() * s.r;
-        let (lat, altitude) = geodetic_lat_height(&r_ef);
+        let (lat, altitude, lat_sin_cos) = geodetic_lat_height_sin_cos(&r_ef);
         self.geo_memo = (r_ef, lat, altitude);
         let density = if self.density.interval == 0 {
             self.density_exact(t, &s.r)
@@ -1009,7 +1029,10 @@ impl Plant {
         let wind = self.wind_at(t, &s.r);
         let wind_ne = match wind {
             Some(w) => {
-                let (n, e) = north_east(lat, longitude);
+                let (n, e) = north_east_of(lat_sin_cos, &r_ef).unwrap_or_else(|| {
+                    let (sl, cl) = longitude.sin_cos();
+                    north_east_sin_cos(lat.sin_cos(), (sl, cl))
+                });
                 let w_ef = self.earth_rotation(t).transpose() * w;
                 [w_ef.dot(&n), w_ef.dot(&e)]
             }
@@ -1169,8 +1192,22 @@ fn relative_velocity(s: &State, wind: Option<Vector3<f64>>) -> Vector3<f64> {
 /// Local geodetic north and east, Earth-fixed axes, at geodetic latitude and longitude (rad).
 #[inline]
 fn north_east(lat: f64, lon: f64) -> (Vector3<f64>, Vector3<f64>) {
-    let (sp, cp) = lat.sin_cos();
-    let (sl, cl) = lon.sin_cos();
+    north_east_sin_cos(lat.sin_cos(), lon.sin_cos())
+}
+
+/// [`north_east`] from the latitude's sine and cosine and the longitude's of Earth-fixed `r`
+/// (y / rho and x / rho: no trigonometry); `None` on the axis, where the longitude's are not.
+#[inline]
+fn north_east_of(
+    lat_sin_cos: (f64, f64),
+    r_ef: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let rho = (r_ef.x * r_ef.x + r_ef.y * r_ef.y).sqrt();
+    (rho > 0.0).then(|| north_east_sin_cos(lat_sin_cos, (r_ef.y / rho, r_ef.x / rho)))
+}
+
+#[inline]
+fn north_east_sin_cos((sp, cp): (f64, f64), (sl, cl): (f64, f64)) -> (Vector3<f64>, Vector3<f64>) {
     (
         Vector3::new(-sp * cl, -sp * sl, cp),
         Vector3::new(-sl, cl, 0.0),

@@ -75,6 +75,7 @@ mod orbit {
             degree: 2,
             order: 0,
             stages: GravityStages::Every,
+            boundary_every: 1,
         })
         .unwrap();
         // Zonal field only: axisymmetric, so Earth rotation does not matter (ITRF = J2000).
@@ -131,6 +132,7 @@ mod orbit {
             degree: 10,
             order: 10,
             stages: GravityStages::Every,
+            boundary_every: 1,
         })
         .unwrap();
         let r = R_E + 250e3;
@@ -403,10 +405,14 @@ mod plant {
         exact.gravity.stages = GravityStages::Every;
         let mut reuse = default_config();
         reuse.gravity.stages = GravityStages::Reuse;
+        let mut every_step = default_config();
+        every_step.gravity.boundary_every = 1;
         assert_eq!(default_config().gravity.stages, GravityStages::Predicted);
-        let mut plants = [&default_config(), &reuse, &exact].map(|c| Plant::new(c, 9).unwrap());
+        assert_eq!(default_config().gravity.boundary_every, 2);
+        let mut plants =
+            [&default_config(), &reuse, &every_step, &exact].map(|c| Plant::new(c, 9).unwrap());
         let ita = plants[0].orbit_mean_drag();
-        let (mut dr, mut da, mut calls) = ([0.0f64; 2], [0.0f64; 2], [0u32; 3]);
+        let (mut dr, mut da, mut calls) = ([0.0f64; 3], [0.0f64; 3], [0u32; 4]);
         for p in plants.iter_mut() {
             p.initial();
         }
@@ -415,26 +421,32 @@ mod plant {
             for (k, p) in plants.iter().enumerate() {
                 calls[k] += p.last_cost().gravity_calls;
             }
-            for k in 0..2 {
+            for k in 0..3 {
                 for j in 0..3 {
-                    dr[k] = dr[k].max((t[k].position[j] - t[2].position[j]).abs());
-                    da[k] = da[k].max((t[k].accel_lorf[j] - t[2].accel_lorf[j]).abs());
+                    dr[k] = dr[k].max((t[k].position[j] - t[3].position[j]).abs());
+                    da[k] = da[k].max((t[k].accel_lorf[j] - t[3].accel_lorf[j]).abs());
                 }
             }
         }
-        eprintln!("gravity stages, 10 min: predicted, reuse {dr:?} m, {da:?} m/s^2, {calls:?}");
+        eprintln!(
+            "gravity stages, 10 min: predicted (2), reuse, predicted (1) {dr:?} m, {da:?} m/s^2, \
+             {calls:?}"
+        );
         // The orbit test's bounds scaled to 10 min (1e-8 m there after 90 min), and the
         // environment caches' force bound (100 times below TABLE 1's tightest band RMS).
-        for k in 0..2 {
+        for k in 0..3 {
             assert!(dr[k] < 1e-8, "position difference {:e} m", dr[k]);
             assert!(da[k] < 8e-11, "accel difference {:e} m/s^2", da[k]);
         }
-        // 4 evaluations a step exact; reuse 3 (+1 the first step); predicted: the first step 4,
-        // the next two 3 (the history of four boundaries fills), then 1 a step and 2 more at
-        // every 16th (steps 18, 34, ..., 5986: 374 of them).
-        assert_eq!(calls[2], 4 * 6000);
+        // 4 evaluations a step exact; reuse 3 (+1 the first step). Predicted, stage 4 every
+        // step: the first step 4, the next two 3 (the history of four boundaries fills), then
+        // 1 a step and 2 more at every 16th (steps 18, 34, ..., 5986: 374 of them). Every 2nd
+        // step (the default): the same but stage 4 only at steps 1-6 (four evaluations 2 steps
+        // apart fill) and then at steps 8, 10, ..., 6000 (2,997).
+        assert_eq!(calls[3], 4 * 6000);
         assert_eq!(calls[1], 3 * 6000 + 1);
-        assert_eq!(calls[0], 4 + 2 * 3 + 5997 + 2 * 374);
+        assert_eq!(calls[2], 4 + 2 * 3 + 5997 + 2 * 374);
+        assert_eq!(calls[0], 4 + 2 * 3 + 3 + 2997 + 2 * 374);
     }
 }
 

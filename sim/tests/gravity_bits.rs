@@ -43,6 +43,7 @@ fn check(model: GravityModelName, degree: usize, order: usize, points: &[Vector3
         degree,
         order,
         stages: GravityStages::Every,
+        boundary_every: 1,
     })
     .unwrap();
     for p in points {
@@ -67,6 +68,7 @@ fn own_evaluator_is_bit_identical_to_satkit() {
         degree: 10,
         order: 10,
         stages: GravityStages::Every,
+        boundary_every: 1,
     })
     .unwrap();
     if !g.own_evaluator() {

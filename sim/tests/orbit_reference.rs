@@ -26,6 +26,7 @@ fn gravity(degree: usize, order: usize) -> Gravity {
         degree,
         order,
         stages: GravityStages::Every,
+        boundary_every: 1,
     })
     .unwrap()
 }
@@ -37,7 +38,8 @@ struct Flown {
     max_force_error: f64,
 }
 
-fn fly(reference: &Value, case: &str, stages: GravityStages) -> Flown {
+/// `boundary_every`: `plant.gravity.boundary_every` (with `predicted`).
+fn fly(reference: &Value, case: &str, stages: GravityStages, boundary_every: u32) -> Flown {
     let c = &reference["cases"][case];
     let g = gravity(
         c["degree"].as_u64().unwrap() as usize,
@@ -65,7 +67,7 @@ fn fly(reference: &Value, case: &str, stages: GravityStages) -> Flown {
         q: UnitQuaternion::identity(),
         w: Vector3::zeros(),
     };
-    let mut memo = StageMemo::default();
+    let mut memo = StageMemo::new(boundary_every);
     let mut carry = Carry::default();
     let mut out = Flown {
         errors_m: Vec::new(),
@@ -117,33 +119,49 @@ fn the_field_is_the_references_field() {
     }
 }
 
+/// The `plant.gravity.stages` settings with their `boundary_every`: the exact setting, reuse,
+/// and predicted with stage 4 evaluated every step, every 2nd, and every 4th (the default and
+/// the longest the scenario takes: at 8, 70x70 is 1.7 um off).
+const SETTINGS: [(GravityStages, u32); 5] = [
+    (GravityStages::Every, 1),
+    (GravityStages::Reuse, 1),
+    (GravityStages::Predicted, 1),
+    (GravityStages::Predicted, 2),
+    (
+        GravityStages::Predicted,
+        dfac_sim::gravity::MAX_BOUNDARY_EVERY,
+    ),
+];
+
 #[test]
 fn one_revolution_is_within_a_micrometre_of_the_reference() {
     let r = reference();
     for case in ["j2", "jgm3_10x10", "j2_drag"] {
-        for stages in [
-            GravityStages::Every,
-            GravityStages::Reuse,
-            GravityStages::Predicted,
-        ] {
-            let flown = fly(&r, case, stages);
+        for (stages, k) in SETTINGS {
+            let flown = fly(&r, case, stages, k);
             let worst = flown.errors_m.iter().cloned().fold(0.0, f64::max);
             eprintln!(
-                "{case} {stages:?}: position error {:.3} um after one revolution, worst {:.3} \
+                "{case} {stages:?} boundary_every {k}: position error {:.3} um after one revolution, worst {:.3} \
                  um at the 900 s samples; largest stage force error {:.2e} m/s^2",
                 flown.errors_m.last().unwrap() * 1e6,
                 worst * 1e6,
                 flown.max_force_error
             );
             // The issue's bound: 1 um after one revolution (the reference is good to ~1 nm).
-            assert!(worst < 1e-6, "{case} {stages:?}: {:?} m", flown.errors_m);
+            assert!(
+                worst < 1e-6,
+                "{case} {stages:?} {k}: {:?} m",
+                flown.errors_m
+            );
             match stages {
                 GravityStages::Every => assert_eq!(flown.max_force_error, 0.0),
                 // Stage 1 takes the last stage 4's rest from ~1e-6 m: |grad| (~4e-10 1/s^2)
                 // x 1e-6 m, plus the closed-form J2's round-off against the series (1e-15).
                 GravityStages::Reuse => assert!(flown.max_force_error < 1e-14),
                 // Stages 2 and 3 off the cubic (1e-17) and a first-order step of 1 cm with a
-                // derivative up to 1.6 s old: ~2 % of ~5e-12 m/s^2 (DERIVATIVE_REFRESH).
+                // derivative up to 1.6 s old: ~2 % of ~5e-12 m/s^2 (DERIVATIVE_REFRESH); stage 4
+                // between evaluations off the cubic, below (4 h)^4 |d4/dt4| ~ 1e-16 m/s^2.
+                // Measured 6.2e-14 / 9.0e-14 / 1.1e-13 at boundary_every 1 / 2 / 4 (10x10).
                 GravityStages::Predicted => assert!(flown.max_force_error < 2e-13),
             }
         }
@@ -160,14 +178,14 @@ fn the_stage_approximations_hold_at_degree_70() {
     let f = |k: &str| r[k].as_f64().unwrap();
     let (theta0, w_e, h) = (f("theta0"), f("earth_rate"), f("step_s"));
     let inertia = Inertia::new(&[173.8, 2823.9, 2796.6, 20.1, -1.8, -1.1]).unwrap();
-    let fly = |stages: GravityStages| {
+    let fly = |stages: GravityStages, k: u32| {
         let mut s = State {
             r: vec3(&r["r0"]),
             v: vec3(&r["v0"]),
             q: UnitQuaternion::identity(),
             w: Vector3::zeros(),
         };
-        let (mut memo, mut carry, mut worst) = (StageMemo::default(), Carry::default(), 0.0f64);
+        let (mut memo, mut carry, mut worst) = (StageMemo::new(k), Carry::default(), 0.0f64);
         for i in 0..r["steps"].as_u64().unwrap() {
             let t0 = i as f64 * h;
             s = rk4_step_carried(&s, &mut carry, h, &inertia, |stage, st| {
@@ -183,15 +201,19 @@ fn the_stage_approximations_hold_at_degree_70() {
         }
         (s.r, worst)
     };
-    let (exact, _) = fly(GravityStages::Every);
-    for stages in [GravityStages::Reuse, GravityStages::Predicted] {
-        let (got, force) = fly(stages);
+    let (exact, _) = fly(GravityStages::Every, 1);
+    for (stages, k) in &SETTINGS[1..] {
+        let (got, force) = fly(*stages, *k);
         let d = (got - exact).norm();
         eprintln!(
-            "70x70 {stages:?}: {:.3} um from every, force error {force:.2e} m/s^2",
+            "70x70 {stages:?} boundary_every {k}: {:.3} um from every, force error {force:.2e} m/s^2",
             d * 1e6
         );
-        // The same 1 um bound as against the reference at 10x10.
-        assert!(d < 1e-6, "{stages:?}: {d:e} m");
+        // The same 1 um bound as against the reference at 10x10, and the plant's force bound
+        // (100 times below TABLE 1's tightest band RMS, tests/fine_model.rs). Measured: the
+        // cubic at stage 4 is 2.1e-11 m/s^2 off at boundary_every 4 (the rest's d4/dt4 at
+        // 70x70 is ~1.5e-9 m/s^6), 0.08 um after the revolution; at 8 it would be 1.7 um.
+        assert!(d < 1e-6, "{stages:?} {k}: {d:e} m");
+        assert!(force < 8e-11, "{stages:?} {k}: {force:e} m/s^2");
     }
 }

@@ -9,10 +9,11 @@ const BLESSED: &str = "tests/data/command_hash.txt";
 /// model, no wind). Its history: bc681fd's c7a8c277..., 3ba9da5f... with the allocator that
 /// tries the whole force first (issue 21), adc790b5... with issue 22's speed levers (the
 /// integrator's compensated sums, the gravity stages predicted, the closed-form geodetic
-/// conversion, xoshiro256++ noise streams, quadratic environment caches). It
+/// conversion, xoshiro256++ noise streams, quadratic environment caches), ad9624f1... with the
+/// rest of the field at stage 4 every 2nd step (`plant.gravity.boundary_every`). It
 /// guards the box path against side effects of the air's plumbing (relative wind, truth and
 /// caches), which must leave these settings' commands unchanged bit for bit.
-const BOX_WITHOUT_WIND: &str = "adc790b5658c6105c06b66020a67b08773e46862e5ee45b2a7be569f7cc1c6c5";
+const BOX_WITHOUT_WIND: &str = "ad9624f1972873cbded19b8d4708f55d5c7b7b0393e7dfdae97abf1923235e3e";
 
 #[test]
 fn the_box_without_wind_is_its_blessed_physics_bit_for_bit() {

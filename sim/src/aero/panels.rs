@@ -109,6 +109,9 @@ pub struct Linearised {
 #[derive(Clone, Debug, PartialEq)]
 pub struct PanelModel {
     panels: Vec<Panel>,
+    /// The panels in evaluation order: each with the later panel of exactly opposite normal
+    /// it shares its exponentials and error functions with ([`PlateTerms::pair`]), if any.
+    groups: Vec<(usize, Option<usize>)>,
     /// Energy accommodation coefficient.
     alpha: f64,
     /// Wall temperature, K.
@@ -135,8 +138,21 @@ impl PanelModel {
             p.normal /= norm;
             out.push(p);
         }
+        let mut paired = vec![false; out.len()];
+        let mut groups = Vec::with_capacity(out.len());
+        for j in 0..out.len() {
+            if paired[j] {
+                continue;
+            }
+            let mate = (j + 1..out.len()).find(|&k| !paired[k] && out[k].normal == -out[j].normal);
+            if let Some(k) = mate {
+                paired[k] = true;
+            }
+            groups.push((j, mate));
+        }
         Ok(Self {
             panels: out,
+            groups,
             alpha,
             wall_k,
         })
@@ -171,25 +187,50 @@ impl PanelModel {
         ]
     }
 
-    /// One panel's mixture terms for flow `u`.
+    /// The mixture terms of panel `j` for flow `u`, and of its opposite `mate` if it has one
+    /// (its incidence cosine is exactly -gamma: the normals are exact negatives).
     #[inline]
-    fn terms(streams: &[(f64, Stream); 7], u: &Vector3<f64>, p: &Panel) -> PlateTerms {
-        let gamma = -u.dot(&p.normal);
-        let mut t = PlateTerms::default();
+    fn terms(
+        &self,
+        streams: &[(f64, Stream); 7],
+        u: &Vector3<f64>,
+        (j, mate): (usize, Option<usize>),
+    ) -> [PlateTerms; 2] {
+        let gamma = -u.dot(&self.panels[j].normal);
+        let mut t = [PlateTerms::default(); 2];
         for (w, st) in streams {
             if *w > 0.0 {
-                t.add_weighted(*w, &PlateTerms::new(st, gamma));
+                if mate.is_some() {
+                    let [a, b] = PlateTerms::pair(st, gamma);
+                    t[0].add_weighted(*w, &a);
+                    t[1].add_weighted(*w, &b);
+                } else {
+                    t[0].add_weighted(*w, &PlateTerms::new(st, gamma));
+                }
             }
         }
         t
+    }
+
+    /// The panels with their mixture terms for flow `u`, in evaluation order.
+    #[inline]
+    fn each_panel<'a>(
+        &'a self,
+        streams: &'a [(f64, Stream); 7],
+        u: &'a Vector3<f64>,
+    ) -> impl Iterator<Item = (&'a Panel, PlateTerms)> + 'a {
+        self.groups.iter().flat_map(move |&(j, mate)| {
+            let [a, b] = self.terms(streams, u, (j, mate));
+            core::iter::once((&self.panels[j], a)).chain(mate.map(|k| (&self.panels[k], b)))
+        })
     }
 
     /// Coefficients for gas moving along `u` (unit, body axes) at `speed` (m/s).
     pub fn coefficients(&self, u: &Vector3<f64>, speed: f64, gas: &Gas) -> Coefficients {
         let streams = self.streams(speed, gas);
         let mut c = Coefficients::default();
-        for p in &self.panels {
-            let f = p.area_m2 * Self::terms(&streams, u, p).force(u, &p.normal);
+        for (p, t) in self.each_panel(&streams, u) {
+            let f = p.area_m2 * t.force(u, &p.normal);
             c.force += f;
             c.torque += p.centroid_m.cross(&f);
         }
@@ -200,8 +241,7 @@ impl PanelModel {
     pub fn linearised(&self, u: &Vector3<f64>, speed: f64, gas: &Gas) -> Linearised {
         let streams = self.streams(speed, gas);
         let mut l = Linearised::default();
-        for p in &self.panels {
-            let t = Self::terms(&streams, u, p);
+        for (p, t) in self.each_panel(&streams, u) {
             let f = p.area_m2 * t.force(u, &p.normal);
             let j = p.area_m2 * t.jacobian(u, &p.normal);
             l.at.force += f;
@@ -285,6 +325,53 @@ mod tests {
                 assert!((dt[i] - l.d_torque[(i, k)]).abs() < 3e-8);
             }
         }
+    }
+
+    #[test]
+    fn panels_of_opposite_normals_share_their_terms_to_rounding() {
+        // A wing (two sides), opposite flats, and one unpaired panel, against each panel's
+        // terms evaluated alone (PlateTerms::new): the pairing is exact to rounding.
+        let panels = vec![
+            plate("flat +y", 2.5, [0.0, 1.0, 0.0], [0.0, 0.58, 0.0]),
+            plate("wing", 1.4, [0.0, 0.0, 1.0], [-1.3, 0.0, 0.84]),
+            plate("front", 1.1, [1.0, 0.0, 0.0], [2.6, 0.0, 0.0]),
+            plate("wing (back)", 1.4, [0.0, 0.0, -1.0], [-1.3, 0.0, 0.84]),
+            plate("flat -y", 2.5, [0.0, -1.0, 0.0], [0.0, -0.58, 0.0]),
+        ];
+        let m = PanelModel::new("p", panels, 0.93, 300.0).unwrap();
+        assert_eq!(m.groups, vec![(0, Some(4)), (1, Some(3)), (2, None)]);
+        let u = Vector3::new(-1.0, 0.013, -0.002).normalize();
+        let mut gas = oxygen();
+        gas.mass_fractions = [0.02, 0.6, 0.35, 0.03, 0.0, 0.0, 0.0, 0.0];
+        let streams = m.streams(7700.0, &gas);
+        let mut alone = Coefficients::default();
+        for p in m.panels() {
+            let gamma = -u.dot(&p.normal);
+            let mut t = PlateTerms::default();
+            for (w, st) in &streams {
+                if *w > 0.0 {
+                    t.add_weighted(*w, &PlateTerms::new(st, gamma));
+                }
+            }
+            let f = p.area_m2 * t.force(&u, &p.normal);
+            alone.force += f;
+            alone.torque += p.centroid_m.cross(&f);
+        }
+        let c = m.coefficients(&u, 7700.0, &gas);
+        // Sums of ~10 terms of O(1) m^2 with Z off by up to an ulp of 2: 1e-14 is ~50 ulp.
+        assert!(
+            (c.force - alone.force).norm() < 1e-14,
+            "{} vs {}",
+            c.force,
+            alone.force
+        );
+        assert!(
+            (c.torque - alone.torque).norm() < 1e-14,
+            "{} vs {}",
+            c.torque,
+            alone.torque
+        );
+        assert!(c.force.x < -2.0);
     }
 
     #[test]

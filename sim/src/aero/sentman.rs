@@ -95,6 +95,40 @@ impl PlateTerms {
         } else {
             ((-sg * sg).exp(), libm::erfc(-sg))
         };
+        Self::from_e_z(st, gamma, e, z)
+    }
+
+    /// The terms at `gamma` and at `-gamma` (two panels of opposite normals: the sides of a
+    /// wing, opposite flats of the body) from one exponential and one complementary error
+    /// function: e is even in s gamma and erfc(-x) = 2 - erfc(x). Z comes from erfc(|s gamma|),
+    /// the small side, and 2 minus it on the other, as libm itself does for |x| >= 0.84375 (the
+    /// same bits as [`Self::new`] there; below, within an ulp of 2).
+    #[inline]
+    pub fn pair(st: &Stream, gamma: f64) -> [Self; 2] {
+        let sg = st.s * gamma;
+        if sg >= SATURATED {
+            return [Self::from_e_z(st, gamma, 0.0, 2.0), Self::default()];
+        }
+        if sg <= -SATURATED {
+            return [Self::default(), Self::from_e_z(st, -gamma, 0.0, 2.0)];
+        }
+        let e = (-sg * sg).exp();
+        let small = libm::erfc(sg.abs());
+        let large = 2.0 - small;
+        let (z_plus, z_minus) = if sg > 0.0 {
+            (large, small)
+        } else {
+            (small, large)
+        };
+        [
+            Self::from_e_z(st, gamma, e, z_plus),
+            Self::from_e_z(st, -gamma, e, z_minus),
+        ]
+    }
+
+    /// The terms from e = exp(-s^2 gamma^2) and Z = erfc(-s gamma).
+    #[inline]
+    fn from_e_z(st: &Stream, gamma: f64, e: f64, z: f64) -> Self {
         let g = e / (st.s * SQRT_PI) + gamma * z;
         Self {
             g,
@@ -263,5 +297,35 @@ mod tests {
         assert!((full - want).abs() < 1e-15, "{full} {want}");
         let s = Stream::new(7700.0, 1000.0, m, 300.0, 0.9).s;
         assert!((s - 7700.0 / (2.0 * BOLTZMANN * 1000.0 / m).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_pair_is_both_sides_evaluated_alone() {
+        // Z = 2 - erfc(|s gamma|) on the windward side: libm's own formula from |x| = 0.84375
+        // on (the same bits), below it within an ulp of 2 (2 eps) of libm's erfc(-x); each
+        // term's own rounding of an O(1) sum adds up to one ulp more.
+        let st = stream(7.4, 0.18);
+        for gamma in [0.0, 1e-4, -3e-3, 0.05, -0.11, 0.2, -0.5, 0.8, -0.95, 1.0] {
+            let [p, m] = PlateTerms::pair(&st, gamma);
+            for (got, want) in [
+                (p, PlateTerms::new(&st, gamma)),
+                (m, PlateTerms::new(&st, -gamma)),
+            ] {
+                if (st.s * gamma).abs() >= 0.84375 {
+                    assert_eq!(got, want, "gamma {gamma}");
+                }
+                for (a, b) in [
+                    (got.g, want.g),
+                    (got.normal, want.normal),
+                    (got.z, want.z),
+                    (got.curvature, want.curvature),
+                ] {
+                    assert!(
+                        (a - b).abs() <= 4.0 * f64::EPSILON,
+                        "gamma {gamma}: {a} vs {b}"
+                    );
+                }
+            }
+        }
     }
 }
