@@ -146,6 +146,24 @@ fn local_run_and_three_merged_shards_agree_and_rerun_reproduces_a_hash() {
     // Retention: the 2 worst runs' folders, the same ones in both.
     assert_eq!(listing(&local.join("runs")).len(), 2);
     assert_eq!(listing(&local.join("runs")), listing(&merged.join("runs")));
+    // A kept folder's timing.json has the executive's MBPTA, which a campaign runs for the
+    // kept runs only: every task has a pWCET or the reason it has none, never "not run yet".
+    for run_dir in listing(&local.join("runs")) {
+        let t: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(local.join("runs").join(&run_dir).join("timing.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        let tasks = t["tasks"].as_array().unwrap();
+        assert_eq!(tasks.len(), 14);
+        for task in tasks {
+            assert!(
+                !task["mbpta_tests"].as_array().unwrap().is_empty()
+                    && task["pwcet_unavailable"] != "MBPTA not run yet",
+                "{run_dir}: {task}"
+            );
+        }
+    }
     // The Parquet table has a row per run.
     {
         use parquet::file::reader::{FileReader, SerializedFileReader};

@@ -642,9 +642,17 @@ fn simulate(c: &Campaign, case: &Case, dir: &Path) -> anyhow::Result<dfac::repor
         telemetry_format: Default::default(),
         progress: false,
     };
-    let outcome = runner::closed_loop(&case.scenario, &opts)?;
+    // The executive's MBPTA (the largest part of a run's analysis beyond TABLE 1) only for a
+    // run whose folder is kept: no row holds a pWCET.
+    let (outcome, mbpta) = runner::closed_loop_deferred(&case.scenario, &opts)?;
     // Analysed once: a kept run's folder is written from this analysis (`keep_folder`).
-    dfac::report::analyse(&case.scenario, &outcome, dir, RunKind::ClosedLoop)
+    dfac::report::analyse(
+        &case.scenario,
+        &outcome,
+        Some(mbpta),
+        dir,
+        RunKind::ClosedLoop,
+    )
 }
 
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {

@@ -159,6 +159,12 @@ impl<'a> Dfac<'_, 'a> {
     pub fn report(&self) -> dfac_executive::TimingReport {
         self.exec.report()
     }
+
+    /// Its timing evidence so far, the MBPTA still to run
+    /// ([`dfac_executive::PendingMbpta::complete`]).
+    pub fn report_deferred(&self) -> (dfac_executive::TimingReport, dfac_executive::PendingMbpta) {
+        self.exec.report_deferred()
+    }
 }
 
 /// Runs `body` with a fresh DFAC (its task set on a lockstep executive of the flight frame),

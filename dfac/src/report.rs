@@ -59,8 +59,9 @@ fn inputs<'a>(
 pub struct Analysed {
     summary: Summary,
     rendering: dfac_report::Rendering,
-    timing_json: String,
-    report_md: String,
+    timing: dfac_executive::TimingReport,
+    mbpta: Option<dfac_executive::PendingMbpta>,
+    link: Option<PlantLink>,
 }
 
 impl Analysed {
@@ -70,10 +71,16 @@ impl Analysed {
     }
 
     /// Render and write the report files into `out` (figures, CSV, `summary.json`,
-    /// `timing.json`, `report.md`): what [`write()`] writes, from the same analysis.
-    pub fn write(&self, out: &Path) -> anyhow::Result<()> {
+    /// `timing.json`, `report.md`): what [`write()`] writes, from the same analysis, with the
+    /// executive's MBPTA run now if it was deferred.
+    pub fn write(mut self, out: &Path) -> anyhow::Result<()> {
+        if let Some(m) = self.mbpta.take() {
+            m.complete(&mut self.timing);
+        }
         self.rendering.write(out, write_file)?;
-        write_timing_and_report(out, &self.timing_json, &self.report_md)
+        let timing_json = serde_json::to_string_pretty(&self.timing)? + "\n";
+        let md = report_md(&self.summary, self.link.as_ref(), &self.timing);
+        write_timing_and_report(out, &timing_json, &md)
     }
 }
 
@@ -84,36 +91,44 @@ fn write_timing_and_report(out: &Path, timing_json: &str, report_md: &str) -> an
 }
 
 /// Analyse a run once, rendering nothing yet: a campaign judges every run and writes the
-/// folders of the kept ones from the same analysis. `out` is the folder the files are for.
+/// folders of the kept ones from the same analysis. `out` is the folder the files are for;
+/// `mbpta`, the run's executive MBPTA when it was deferred
+/// ([`crate::runner::closed_loop_deferred`]), runs only if the files are written.
 pub fn analyse(
     scn: &Scenario,
     run: &RunOutcome,
+    mbpta: Option<dfac_executive::PendingMbpta>,
     out: &Path,
     mode: RunKind,
 ) -> anyhow::Result<Analysed> {
     let (setup, input) = inputs(scn, run);
     let (summary, rendering) = dfac_report::analyse_deferred(&setup, &input, out, mode)?;
     Ok(Analysed {
-        timing_json: serde_json::to_string_pretty(&run.timing)? + "\n",
-        report_md: report_md(&summary, run),
         summary,
         rendering,
+        timing: run.timing.clone(),
+        mbpta,
+        link: run.link.clone(),
     })
 }
 
 /// `report.md`: [`markdown`] of the summary with the link and timing sections.
-fn report_md(summary: &Summary, run: &RunOutcome) -> String {
+fn report_md(
+    summary: &Summary,
+    link: Option<&PlantLink>,
+    timing: &dfac_executive::TimingReport,
+) -> String {
     let mut md = markdown(summary);
-    if let Some(link) = &run.link {
+    if let Some(link) = link {
         md.push_str(&crate::link::link_section(link));
     }
-    let title = match run.timing.clock {
+    let title = match timing.clock {
         dfac_executive::ClockKind::Lockstep => "lockstep clock, host execution times",
         dfac_executive::ClockKind::Monotonic => "wall clock",
     };
-    let who = if run.link.is_some() { "plant " } else { "" };
+    let who = if link.is_some() { "plant " } else { "" };
     let _ = write!(md, "\n## Timing ({who}executive, {title})\n\n");
-    md.push_str(&dfac_executive::markdown::timing_section(&run.timing));
+    md.push_str(&dfac_executive::markdown::timing_section(timing));
     md
 }
 
@@ -127,6 +142,10 @@ pub fn write(
     let (setup, input) = inputs(scn, run);
     let summary = dfac_report::analyse(&setup, &input, out, mode, Some(write_file))?;
     let timing_json = serde_json::to_string_pretty(&run.timing)? + "\n";
-    write_timing_and_report(out, &timing_json, &report_md(&summary, run))?;
+    write_timing_and_report(
+        out,
+        &timing_json,
+        &report_md(&summary, run.link.as_ref(), &run.timing),
+    )?;
     Ok(summary)
 }

@@ -70,6 +70,17 @@ pub fn closed_loop(scn: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutco
     run(scn, opts, Control::Dfac)
 }
 
+/// [`closed_loop`] with the executive's MBPTA not yet run: `timing` has no pWCET until the
+/// returned samples complete it ([`dfac_executive::PendingMbpta::complete`]; a campaign does
+/// so for the runs whose folders it keeps).
+pub fn closed_loop_deferred(
+    scn: &Scenario,
+    opts: &RunOptions,
+) -> anyhow::Result<(RunOutcome, dfac_executive::PendingMbpta)> {
+    let (outcome, mbpta) = fly_under(scn, opts, Control::Dfac, true)?;
+    Ok((outcome, mbpta.unwrap_or_default()))
+}
+
 /// The plant process of a lockstep processor-in-the-loop run: the DFAC answers from the
 /// controller process of run `run_id`.
 pub fn pil_plant(
@@ -83,14 +94,33 @@ pub fn pil_plant(
 
 /// Flies the scenario's plant under `control`.
 pub fn run(scn: &Scenario, opts: &RunOptions, control: Control) -> anyhow::Result<RunOutcome> {
+    Ok(fly_under(scn, opts, control, false)?.0)
+}
+
+/// [`run`], with the DFAC executive's MBPTA left to the caller when `defer_mbpta`.
+fn fly_under(
+    scn: &Scenario,
+    opts: &RunOptions,
+    control: Control,
+    defer_mbpta: bool,
+) -> anyhow::Result<(RunOutcome, Option<dfac_executive::PendingMbpta>)> {
     let mut plant = Plant::new(&scn.plant, scn.run.seed).context("building the fine model")?;
     let ita_thrust_n = plant.orbit_mean_drag();
     let mut fly = |law: &mut dyn Law| driver::fly(&mut plant, scn, opts, law);
+    let mut pending = None;
     let ((flown, timing), counters) = match control {
         Control::Dfac => {
             let cfg = scn.dfac_config().context("configuring the DFAC")?;
-            let (r, tasks) =
-                crate::flight::with_dfac(&cfg, |d| Ok::<_, anyhow::Error>((fly(d)?, d.report())))?;
+            let (r, tasks) = crate::flight::with_dfac(&cfg, |d| {
+                let flown = fly(d)?;
+                let (mut timing, mbpta) = d.report_deferred();
+                if defer_mbpta {
+                    pending = Some(mbpta);
+                } else {
+                    mbpta.complete(&mut timing);
+                }
+                Ok::<_, anyhow::Error>((flown, timing))
+            })?;
             (r?, Some(tasks.counters()))
         }
         Control::OpenLoop => (
@@ -105,7 +135,7 @@ pub fn run(scn: &Scenario, opts: &RunOptions, control: Control) -> anyhow::Resul
             )
         }
     };
-    Ok(RunOutcome {
+    let outcome = RunOutcome {
         frames: flown.frames,
         sim_time_s: flown.frames as f64 * dfac_ipc::FRAME_PERIOD_S,
         wall_time_s: flown.wall_time_s,
@@ -116,7 +146,8 @@ pub fn run(scn: &Scenario, opts: &RunOptions, control: Control) -> anyhow::Resul
         counters,
         timing,
         link: None,
-    })
+    };
+    Ok((outcome, pending))
 }
 
 /// A default results folder: `runs/<name>-seed<seed>-<UTC yyyymmddThhmmss>`.

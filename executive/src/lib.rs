@@ -69,7 +69,7 @@ pub use exec::{
     Config, CpuTime, Executive, FrameOutcome, Injection, OverrunPolicy, Preemption, Prewarm,
     UnknownTask, WorstFrame,
 };
-pub use report::TimingReport;
+pub use report::{PendingMbpta, TimingReport};
 pub use task::{LetIo, OnError, TableError, Task, TaskError, TaskSpec, TaskTable};
 
 /// The executive's base frame period (100 ms by default, as the paper's T).

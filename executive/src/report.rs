@@ -232,6 +232,16 @@ impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
     /// Builds the report, with the MBPTA of each task's kept samples
     /// ([`pwcet::analyse`]).
     pub fn report(&self) -> TimingReport {
+        let (mut report, mbpta) = self.report_deferred();
+        mbpta.complete(&mut report);
+        report
+    }
+
+    /// [`Self::report`] without the MBPTA yet, and each task's kept samples to run it on later
+    /// ([`PendingMbpta::complete`]): a campaign keeps the folders of a few runs only, and the
+    /// MBPTA is most of the analysis of a run's timing. Until completed, every task's pWCET is
+    /// absent with [`MBPTA_PENDING`] as the reason.
+    pub fn report_deferred(&self) -> (TimingReport, PendingMbpta) {
         let ev = self.evidence();
         let frame_ns = u64::try_from(self.config().period.get().as_nanos()).unwrap_or(u64::MAX);
         let specs: Vec<_> = self.table().specs().copied().collect();
@@ -239,12 +249,13 @@ impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
             let b = specs[i].budget_time().as_nanos();
             (b < u128::from(u64::MAX)).then_some(b as u64)
         };
+        let mut samples = Vec::with_capacity(specs.len());
         let tasks: Vec<TaskTiming> = specs
             .iter()
             .zip(&ev.tasks)
             .enumerate()
             .map(|(i, (s, te))| {
-                let m = pwcet::analyse(&te.samples.to_vec());
+                samples.push(te.samples.to_vec());
                 TaskTiming {
                     name: s.name().to_string(),
                     priority: i,
@@ -255,9 +266,9 @@ impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
                     budget_violations: te.budget_violations,
                     exec_wall: Distribution::of(&te.wall),
                     exec_cpu: te.cpu.as_ref().map(Distribution::of),
-                    pwcet_unavailable: m.result.as_ref().err().map(|e| e.to_string()),
-                    pwcet: m.result.ok(),
-                    mbpta_tests: m.tests,
+                    pwcet_unavailable: Some(MBPTA_PENDING.into()),
+                    pwcet: None,
+                    mbpta_tests: Vec::new(),
                 }
             })
             .collect();
@@ -355,7 +366,7 @@ impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
         .into_iter()
         .flatten()
         .collect();
-        TimingReport {
+        let report = TimingReport {
             worst_frame: self.worst_frame(),
             groups,
             rta_groups,
@@ -370,6 +381,30 @@ impl<B: ?Sized, C: Clock, const N: usize> Executive<'_, B, C, N> {
             rta_budget,
             tasks,
             rt: None,
+        };
+        (report, PendingMbpta { samples })
+    }
+}
+
+/// Every task's `pwcet_unavailable` in a report whose MBPTA has not run yet
+/// ([`Executive::report_deferred`]).
+pub const MBPTA_PENDING: &str = "MBPTA not run yet";
+
+/// Each task's kept execution-time samples, for the MBPTA of a report built without it.
+#[derive(Clone, Debug, Default)]
+pub struct PendingMbpta {
+    samples: Vec<Vec<u64>>,
+}
+
+impl PendingMbpta {
+    /// Run the MBPTA ([`pwcet::analyse`]) of each task into `report`, the one built with these
+    /// samples: the report [`Executive::report`] gives.
+    pub fn complete(self, report: &mut TimingReport) {
+        for (t, x) in report.tasks.iter_mut().zip(self.samples) {
+            let m = pwcet::analyse(&x);
+            t.pwcet_unavailable = m.result.as_ref().err().map(|e| e.to_string());
+            t.pwcet = m.result.ok();
+            t.mbpta_tests = m.tests;
         }
     }
 }

@@ -42,3 +42,30 @@ fn report_serializes_with_rta_on_measured_maxima_and_budgets() {
     assert_eq!(back.tasks[1].name, "b");
     assert_eq!(back.counters, r.counters);
 }
+
+#[test]
+fn a_deferred_mbpta_completes_into_the_same_report() {
+    // A campaign builds the report without the MBPTA and runs it for kept runs only: the
+    // completed report must be the one `report` builds, pWCET and tests included.
+    let mut a = |k: u64, _: &mut ()| burn(1_000 + (k % 7) * 150);
+    let table = TaskTable::<(), 1>::builder()
+        .task(TaskSpec::new("a", 1), &mut a)
+        .build()
+        .unwrap();
+    let mut exec = Executive::new(table, Lockstep::new(), Config::default());
+    exec.run_for(1_000, &mut ());
+    let (mut deferred, mbpta) = exec.report_deferred();
+    let t = &deferred.tasks[0];
+    assert!(t.pwcet.is_none() && t.mbpta_tests.is_empty());
+    assert_eq!(
+        t.pwcet_unavailable.as_deref(),
+        Some(dfac_executive::report::MBPTA_PENDING)
+    );
+    mbpta.complete(&mut deferred);
+    let full = exec.report();
+    assert_eq!(
+        serde_json::to_value(&deferred).unwrap(),
+        serde_json::to_value(&full).unwrap()
+    );
+    assert!(full.tasks[0].pwcet.is_some() || !full.tasks[0].mbpta_tests.is_empty());
+}
