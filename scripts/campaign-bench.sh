@@ -2,9 +2,11 @@
 # Campaign throughput and per-run overhead, side by side in one invocation:
 # - the first N runs of campaigns/dispersions.toml (6 h each) with 1 worker, then with 2,
 #   alternated over ROUNDS rounds: runs per hour and the 2-worker scaling (median of rounds);
-# - per-run overhead beyond the simulation loop: a campaign run's wall time (simulation,
-#   analysis, row; results.csv `wall_time_s`, 1 worker) against the loop wall time of the same
-#   scenario run by `dfac campaign rerun --telemetry-every 0` (summary.json `wall_time_s`);
+# - per-run overhead beyond the simulation loop: each campaign run's wall time (simulation,
+#   analysis, row; results.csv `wall_time_s`, 1 worker) against its own loop's
+#   (`loop_wall_time_s`, the same run at the same moment), the median over runs of the ratio;
+#   for a build whose rows have no loop time, against the loop wall time of the same scenario
+#   run by `dfac campaign rerun --telemetry-every 0` (summary.json `wall_time_s`);
 # - results.csv and results.parquet sizes of the 2-worker campaign.
 # With CAMPAIGN_BENCH_OLD=/path/to/an/older/dfac, that build runs the same campaigns in the same
 # rounds, interleaved (its own figures printed after this tree's).
@@ -53,11 +55,19 @@ m1, m2 = statistics.median(w1), statistics.median(w2)
 print(f"== {tag} ({binary})")
 print(f"campaign of {n} x 6 h runs, {rounds} rounds (wall s): 1 worker {w1}, 2 workers {w2}")
 print(f"runs per hour: 1 worker {3600 * n / m1:.0f}, 2 workers {3600 * n / m2:.0f}; scaling x{m1 / m2:.2f}")
-# Per-run overhead: row wall time (1 worker) against the loop wall time of index 0's rerun.
-rows = []
+# Per-run overhead: row wall time (1 worker) against its own loop's, or else the loop wall
+# time of index 0's rerun.
+rows, own = [], []
 for r in range(1, rounds + 1):
     with open(os.path.join(out, f"{tag}-c1-{r}", "results.csv")) as f:
-        rows += [float(x["wall_time_s"]) for x in csv.DictReader(f)]
+        for x in csv.DictReader(f):
+            rows.append(float(x["wall_time_s"]))
+            if x.get("loop_wall_time_s"):
+                own.append(float(x["wall_time_s"]) / float(x["loop_wall_time_s"]) - 1)
+if own:
+    print(f"per run (1 worker), against its own loop: overhead median {100 * statistics.median(own):.1f} %"
+          f" (quartiles {100 * statistics.quantiles(own, n=4)[0]:.1f} .. {100 * statistics.quantiles(own, n=4)[2]:.1f} %,"
+          f" {len(own)} runs)")
 loops = []
 for r in range(1, rounds + 1):
     for root, _, files in os.walk(os.path.join(out, f"{tag}-rerun-{r}")):

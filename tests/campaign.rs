@@ -40,29 +40,39 @@ fn grid_campaign() -> String {
     )
 }
 
-/// Rows by index, without their wall time (the one field that is not reproducible; the
-/// digest leaves it out too).
+/// Rows by index, without their wall times (the fields that are not reproducible; the digest
+/// leaves them out too). A complete run has both, its loop's shorter than the whole run's.
 fn rows(dir: &Path) -> BTreeMap<u64, serde_json::Value> {
     let mut out = BTreeMap::new();
     for e in std::fs::read_dir(dir.join("rows")).unwrap() {
         let p = e.unwrap().path();
         let mut v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
-        v.as_object_mut().unwrap().remove("wall_time_s");
+        let o = v.as_object_mut().unwrap();
+        let whole = o.remove("wall_time_s").unwrap().as_f64().unwrap();
+        if let Some(l) = o.remove("loop_wall_time_s") {
+            let l = l.as_f64().unwrap();
+            assert!(l > 0.0 && l < whole, "loop {l} s of a {whole} s run");
+        }
         out.insert(v["index"].as_u64().unwrap(), v);
     }
     out
 }
 
-/// results.csv without its wall_time_s column.
+/// results.csv without its two wall-time columns (the last two).
 fn csv_without_wall_time(dir: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(dir.join("results.csv")).unwrap();
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let k = head.iter().position(|c| *c == "wall_time_s").unwrap();
-    assert_eq!(k, head.len() - 1, "wall_time_s is the last column");
+    let k = head.iter().position(|c| *c == "loop_wall_time_s").unwrap();
+    assert_eq!(
+        &head[k..],
+        ["loop_wall_time_s", "wall_time_s"],
+        "the wall times are the last columns"
+    );
+    let strip = |l: &str| l.rsplitn(3, ',').nth(2).unwrap().to_string();
     std::iter::once(head[..k].join(","))
-        .chain(lines.map(|l| l.rsplit_once(',').unwrap().0.to_string()))
+        .chain(lines.map(strip))
         .collect()
 }
 

@@ -705,6 +705,7 @@ impl Shared<'_> {
             message: None,
             command_hash: None,
             metrics: None,
+            loop_wall_time_s: None,
             wall_time_s: 0.0,
             digest: None,
         };
@@ -723,6 +724,7 @@ impl Shared<'_> {
                     dfac::exit::REQUIREMENT
                 };
                 row.command_hash = Some(summary.command_hash.clone());
+                row.loop_wall_time_s = Some(summary.wall_time_s);
                 let kept_failing = c.meta.retain_failing && !m.table1_pass;
                 let (worst, evicted) = if kept_failing {
                     (false, None)
@@ -804,6 +806,7 @@ impl Shared<'_> {
             message: Some(msg),
             command_hash: None,
             metrics: None,
+            loop_wall_time_s: None,
             wall_time_s: start.elapsed().as_secs_f64(),
             digest: None,
         };

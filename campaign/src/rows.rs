@@ -168,6 +168,12 @@ pub struct Row {
     pub command_hash: Option<String>,
     /// Metrics of a complete run.
     pub metrics: Option<Metrics>,
+    /// Wall time of the run's simulation loop (`summary.json` `wall_time_s`), s; none for a
+    /// run that ended without a summary. With `wall_time_s` the only fields that are not a
+    /// function of the campaign file and the index. Absent from the digest's JSON (so rows
+    /// written before this field have the digests they had).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loop_wall_time_s: Option<f64>,
     /// Wall time of the run (simulation and analysis), s: the only field that is not a
     /// function of the campaign file and the index.
     pub wall_time_s: f64,
@@ -181,7 +187,7 @@ pub struct Row {
 
 /// The digest of `row` in the campaign of fingerprint `fingerprint`: SHA-256 of the
 /// fingerprint, a zero byte, the index (8 bytes, little-endian) and the row's JSON without its
-/// digest and wall time. It detects edits and copies made without recomputing it (a slip, a script, a
+/// digest and wall times. It detects edits and copies made without recomputing it (a slip, a script, a
 /// careless merge); whoever can write the folder and run this code can forge it, as they can
 /// rerun the campaign.
 pub fn row_digest(fingerprint: &str, row: &Row) -> String {
@@ -189,6 +195,7 @@ pub fn row_digest(fingerprint: &str, row: &Row) -> String {
     let bare = Row {
         digest: None,
         wall_time_s: 0.0,
+        loop_wall_time_s: None,
         ..row.clone()
     };
     let mut h = Sha256::new();
@@ -420,6 +427,10 @@ impl Table {
         push(
             "message",
             Data::Str(rows.iter().map(|r| r.message.clone()).collect()),
+        );
+        push(
+            "loop_wall_time_s",
+            Data::F64(rows.iter().map(|r| r.loop_wall_time_s).collect()),
         );
         push(
             "wall_time_s",
