@@ -52,7 +52,7 @@ fn frame(c: &mut Criterion) {
     for (name, cfg) in [
         ("air off (box, no wind)", &calm_box),
         (
-            "default (panels, HWM93; env every 1 s, panels every 2 s)",
+            "default (panels, HWM93; density and wind every 5 s, field and panels every 2 s)",
             &base,
         ),
         ("panels, no wind", &panels_calm),

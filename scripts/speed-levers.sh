@@ -10,7 +10,9 @@
 #     simulation loop (summary.json wall_time_s) and the whole command, medians and the
 #     new / old ratio of the medians.
 # Usage: scripts/speed-levers.sh OLD_REV [ROUNDS]
-# Env: SPEED_OLD_TARGET (cargo target dir for OLD_REV, default target/speed-old).
+# Env: SPEED_OLD_TARGET (cargo target dir for OLD_REV, default target/speed-old); with
+# SPEED_OLD_BUILT=1 its release/dfac and release/examples/frames are taken as OLD_REV's build
+# as they are (a target dir built earlier from another checkout of OLD_REV), not rebuilt.
 set -euo pipefail
 [[ $# -ge 1 ]] || { echo "usage: $0 OLD_REV [ROUNDS]" >&2; exit 2; }
 repo=$(git -C "$(dirname "$0")" rev-parse --show-toplevel)
@@ -26,10 +28,12 @@ cleanup() {
   rm -rf "$tmp"
 }
 trap cleanup EXIT
-git worktree add --quiet --detach "$tmp/old-src" "$old_rev"
-echo "== building ${old_rev:0:12} into $old_tgt and this tree" >&2
-(cd "$tmp/old-src" && CARGO_TARGET_DIR=$old_tgt cargo build --release -q --bin dfac &&
-  CARGO_TARGET_DIR=$old_tgt cargo build --release -q -p dfac-sim --example frames)
+if [[ -z ${SPEED_OLD_BUILT:-} ]]; then
+  git worktree add --quiet --detach "$tmp/old-src" "$old_rev"
+  echo "== building ${old_rev:0:12} into $old_tgt and this tree" >&2
+  (cd "$tmp/old-src" && CARGO_TARGET_DIR=$old_tgt cargo build --release -q --bin dfac &&
+    CARGO_TARGET_DIR=$old_tgt cargo build --release -q -p dfac-sim --example frames)
+fi
 cargo build --release -q --bin dfac
 cargo build --release -q -p dfac-sim --example frames
 old=$old_tgt/release/dfac
@@ -40,6 +44,7 @@ new_frames=$PWD/target/release/examples/frames
 # Overlays on the default scenario. "off": the settings of the code before the levers.
 off='[plant.gravity]
 stages = "every"
+boundary_every = 1
 [plant.atmosphere]
 update_interval_s = 1.0
 [plant.wind]
@@ -51,15 +56,18 @@ cache_order = 1'
 printf '%s\n' "$off" >"$tmp/off.toml"
 printf '%s\n' "$off" | sed 's/stages = "every"/stages = "reuse"/' >"$tmp/reuse.toml"
 printf '%s\n' "$off" | sed 's/stages = "every"/stages = "predicted"/' >"$tmp/predicted.toml"
+printf '%s\n' "$off" | sed 's/stages = "every"/stages = "predicted"/; s/boundary_every = 1/boundary_every = 2/' \
+  >"$tmp/boundary.toml"
 printf '[plant.gravity]\nstages = "every"\n' >"$tmp/caches.toml"
-configs=(old off reuse predicted caches default)
+configs=(old off reuse predicted boundary caches default)
 declare -A name=(
   [old]="${old_rev:0:7} (before the levers), default"
   [off]="this tree, every lever off (gravity every stage; caches 1 s, linear)"
   [reuse]="this tree, gravity reuse only"
-  [predicted]="this tree, gravity predicted only"
+  [predicted]="this tree, gravity predicted only (stage 4 every step)"
+  [boundary]="this tree, gravity predicted, stage 4 every 2nd step, only"
   [caches]="this tree, environment caches only (5 s / 5 s / 2 s, quadratic)"
-  [default]="this tree, default (gravity predicted, caches quadratic)"
+  [default]="this tree, default (gravity predicted with stage 4 every 2nd step, caches quadratic)"
 )
 declare -A instr
 for c in "${configs[@]}"; do
