@@ -80,7 +80,10 @@ fn lockstep_pil_is_bit_identical_to_the_in_process_run_even_two_at_once() {
 /// 300 ms (three 100 ms frames): in lockstep one 50 ms deadline plus the registry check;
 /// on the wall clock the 10 ms liveness watch plus at most one frame to the next release.
 /// Returns the folder (with the controller's log when the plant was the victim).
+/// Serialised with every timing-sensitive test in lockstep too: the 300 ms is wall time, and
+/// a preemption test's SCHED_FIFO burner beside it took a survivor to 360 ms in CI.
 fn kill_and_watch(victim: &str, wall_clock: bool) -> std::path::PathBuf {
+    let _wall = super::common::wall_clock();
     let mode = if wall_clock { "wall" } else { "lockstep" };
     let dir = temp_dir(&format!("kill-{victim}-{mode}"));
     let run_id = format!("kill{victim}{mode}-{}", std::process::id());
@@ -191,7 +194,6 @@ fn plant_detects_a_killed_controller_and_exits_non_zero() {
 
 #[test]
 fn wall_clock_controller_enters_safe_mode_on_a_killed_plant() {
-    let _wall = super::common::wall_clock();
     let dir = kill_and_watch("plant", true);
     ends_in_safe_mode(&dir.join("sensors.log"));
     std::fs::remove_dir_all(dir).ok();
@@ -199,7 +201,6 @@ fn wall_clock_controller_enters_safe_mode_on_a_killed_plant() {
 
 #[test]
 fn wall_clock_plant_detects_a_killed_controller() {
-    let _wall = super::common::wall_clock();
     let dir = kill_and_watch("controller", true);
     std::fs::remove_dir_all(dir).ok();
 }

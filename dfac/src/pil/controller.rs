@@ -151,9 +151,11 @@ pub fn lockstep_controller(
                     .with_context(|| format!("recording frame {i} in the log"))?;
             }
         }
-        Ok(dfac.report())
+        // The MBPTA waits: a lost plant gets its safe-mode command first (and no MBPTA at all,
+        // the run ends in the error), a complete run gets it below.
+        Ok(dfac.report_deferred())
     })?;
-    let timing = answered?;
+    let (mut timing, mbpta) = answered?;
     if let Some((i, e, safe)) = lost {
         // The plant is gone: safe mode, sent in case anything still listens, recorded, and
         // the run ends with the reason.
@@ -188,6 +190,7 @@ pub fn lockstep_controller(
         return Err(e);
     }
     let (command_hash, _) = hashes.finish();
+    mbpta.complete(&mut timing);
     Ok(ControllerOutcome {
         frames: n,
         command_hash,

@@ -161,7 +161,9 @@ pub fn plant(
     }
     // From frame 0's release (the start-up delay before the epoch is not the run's).
     let wall_time_s = mono_ns().saturating_sub(wc.epoch_ns) as f64 / 1e9;
-    let mut timing = exec.report();
+    // The MBPTA only for a run that completes: a run that lost its controller ends in the
+    // error without it, as soon as its partial files are written.
+    let (mut timing, mbpta) = exec.report_deferred();
     timing.rt = Some(rt_report);
     drop(exec);
     rt::reset_policy();
@@ -175,6 +177,7 @@ pub fn plant(
         });
     }
     files?;
+    mbpta.complete(&mut timing);
     // Hashes and columns after the run, off the real-time path.
     let mut out = PlantFrames::new(scn, n, &s0, &t0);
     for (s, c, t) in &frames {
