@@ -740,7 +740,7 @@ impl Shared<'_> {
                 if worst || kept_failing {
                     self.keep_folder(i, |tmp| {
                         results::write(&tmp.join("scenario.toml"), case.scenario.to_toml())?;
-                        analysed.write(tmp)
+                        analysed.write(tmp).map(drop)
                     })?;
                 }
                 row.metrics = Some(m);

@@ -71,23 +71,20 @@ impl Analysed {
     }
 
     /// Render and write the report files into `out` (figures, CSV, `summary.json`,
-    /// `timing.json`, `report.md`): what [`write()`] writes, from the same analysis, with the
-    /// executive's MBPTA run now if it was deferred.
-    pub fn write(mut self, out: &Path) -> anyhow::Result<()> {
+    /// `timing.json`, `report.md`), with the executive's MBPTA run now if it was deferred, and
+    /// give back the summary.
+    pub fn write(mut self, out: &Path) -> anyhow::Result<Summary> {
         if let Some(m) = self.mbpta.take() {
             m.complete(&mut self.timing);
         }
         self.rendering.write(out, write_file)?;
         let timing_json = serde_json::to_string_pretty(&self.timing)? + "\n";
+        write_file(&out.join("timing.json"), timing_json.as_bytes())
+            .context("writing timing.json")?;
         let md = report_md(&self.summary, self.link.as_ref(), &self.timing);
-        write_timing_and_report(out, &timing_json, &md)
+        write_file(&out.join("report.md"), md.as_bytes()).context("writing report.md")?;
+        Ok(self.summary)
     }
-}
-
-/// `timing.json` and `report.md`, after the analysis's own files.
-fn write_timing_and_report(out: &Path, timing_json: &str, report_md: &str) -> anyhow::Result<()> {
-    write_file(&out.join("timing.json"), timing_json.as_bytes()).context("writing timing.json")?;
-    write_file(&out.join("report.md"), report_md.as_bytes()).context("writing report.md")
 }
 
 /// Analyse a run once, rendering nothing yet: a campaign judges every run and writes the
@@ -102,7 +99,7 @@ pub fn analyse(
     mode: RunKind,
 ) -> anyhow::Result<Analysed> {
     let (setup, input) = inputs(scn, run);
-    let (summary, rendering) = dfac_report::analyse_deferred(&setup, &input, out, mode)?;
+    let (summary, rendering) = dfac_report::analyse(&setup, &input, out, mode)?;
     Ok(Analysed {
         summary,
         rendering,
@@ -132,20 +129,13 @@ fn report_md(
     md
 }
 
-/// Analyse a run and write the report files into `out`, each rendered as it is made.
+/// Analyse a run and write the report files into `out` ([`analyse`], then
+/// [`Analysed::write`]).
 pub fn write(
     scn: &Scenario,
     run: &RunOutcome,
     out: &Path,
     mode: RunKind,
 ) -> anyhow::Result<Summary> {
-    let (setup, input) = inputs(scn, run);
-    let summary = dfac_report::analyse(&setup, &input, out, mode, Some(write_file))?;
-    let timing_json = serde_json::to_string_pretty(&run.timing)? + "\n";
-    write_timing_and_report(
-        out,
-        &timing_json,
-        &report_md(&summary, run.link.as_ref(), &run.timing),
-    )?;
-    Ok(summary)
+    analyse(scn, run, None, out, mode)?.write(out)
 }

@@ -324,25 +324,15 @@ fn write_psd_csv<H: AsRef<str>>(
     write(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Where the analysis's figures and CSV go.
-#[derive(Clone, Copy)]
-enum Sink {
-    /// Rendered and written as they are made.
-    Write(WriteFile),
-    /// Kept unrendered for [`Rendering::write`] (a campaign's run, kept or not once judged).
-    Defer,
-    /// Neither: a summary only.
-    Nothing,
-}
-
 /// A figure or CSV of the analysis not yet rendered.
 enum Deferred {
     Svg(String, Plot),
     Csv(String, Vec<String>, Vec<f64>, Vec<Vec<f64>>),
 }
 
-/// The files of an analysis made by [`analyse_deferred`], rendered only if written: the
-/// figures' SVG and CSV text are most of the analysis time, and its spectra are computed once.
+/// The files of an analysis made by [`analyse`], rendered only if written: the figures' SVG
+/// and CSV text are most of the analysis time (a campaign writes a few of its runs' folders),
+/// and the spectra are computed once either way.
 pub struct Rendering {
     items: Vec<Deferred>,
     summary_json: String,
@@ -368,27 +358,16 @@ impl Rendering {
     }
 }
 
-struct Figures<'a> {
-    out: &'a Path,
+struct Figures {
     requirements: Requirements,
-    sink: Sink,
     deferred: Vec<Deferred>,
     files: Vec<String>,
 }
 
-impl Figures<'_> {
+impl Figures {
     fn save(&mut self, name: &str, plot: &Plot) -> anyhow::Result<()> {
-        match self.sink {
-            Sink::Write(write) => {
-                let path = self.out.join(name);
-                plot.save(&path, write)
-                    .with_context(|| format!("writing {}", path.display()))?;
-            }
-            Sink::Defer => self
-                .deferred
-                .push(Deferred::Svg(name.to_string(), plot.clone())),
-            Sink::Nothing => {}
-        }
+        self.deferred
+            .push(Deferred::Svg(name.to_string(), plot.clone()));
         self.files.push(name.to_string());
         Ok(())
     }
@@ -437,16 +416,12 @@ impl Figures<'_> {
         freqs: &[f64],
         cols: &[Vec<f64>],
     ) -> anyhow::Result<()> {
-        match self.sink {
-            Sink::Write(write) => write_psd_csv(write, &self.out.join(name), header, freqs, cols)?,
-            Sink::Defer => self.deferred.push(Deferred::Csv(
-                name.to_string(),
-                header.iter().map(|h| h.to_string()).collect(),
-                freqs.to_vec(),
-                cols.to_vec(),
-            )),
-            Sink::Nothing => {}
-        }
+        self.deferred.push(Deferred::Csv(
+            name.to_string(),
+            header.iter().map(|h| h.to_string()).collect(),
+            freqs.to_vec(),
+            cols.to_vec(),
+        ));
         self.files.push(name.to_string());
         Ok(())
     }
@@ -457,41 +432,15 @@ fn root(psd: &Psd, scale: f64) -> Vec<f64> {
     psd.root().into_iter().map(|v| v * scale).collect()
 }
 
-/// Analyse a run: write the figures with their data as CSV and `summary.json` into `out`
-/// with `write`, and return the summary; with `write` None, only the summary (nothing is
-/// rendered: the figures' SVG and CSV text is most of the analysis time). `report.md` is [`markdown`] of it, with whatever
-/// sections the caller appends.
+/// Analyse a run: its summary, and the files it makes (figures with their data as CSV, and
+/// `summary.json`) for `out`, rendered and written only by [`Rendering::write`] (`out` is the
+/// folder they are meant for: the summary's file list names what will be in it).
+/// `report.md` is [`markdown`] of the summary, with whatever sections the caller appends.
 pub fn analyse<L: Clone + Serialize>(
     scn: &Setup<'_>,
     run: &Run<'_, L>,
     out: &Path,
     mode: RunKind,
-    write: Option<WriteFile>,
-) -> anyhow::Result<Summary<L>> {
-    match write {
-        Some(w) => Ok(analyse_into(scn, run, out, mode, Sink::Write(w))?.0),
-        None => Ok(analyse_into(scn, run, out, mode, Sink::Nothing)?.0),
-    }
-}
-
-/// [`analyse`] without writing anything: the summary, and the files it would write, rendered
-/// only when [`Rendering::write`] is called (`out` is the folder they are meant for: the
-/// files list names what is in it).
-pub fn analyse_deferred<L: Clone + Serialize>(
-    scn: &Setup<'_>,
-    run: &Run<'_, L>,
-    out: &Path,
-    mode: RunKind,
-) -> anyhow::Result<(Summary<L>, Rendering)> {
-    analyse_into(scn, run, out, mode, Sink::Defer)
-}
-
-fn analyse_into<L: Clone + Serialize>(
-    scn: &Setup<'_>,
-    run: &Run<'_, L>,
-    out: &Path,
-    mode: RunKind,
-    sink: Sink,
 ) -> anyhow::Result<(Summary<L>, Rendering)> {
     // A run shorter than twice the transient keeps its second half.
     let transient_s = scn.config.transient_s.min(0.5 * run.sim_time_s);
@@ -516,9 +465,7 @@ fn analyse_into<L: Clone + Serialize>(
     let mut spectrum = |x: &[f64]| welch.psd(&x[skip..]).context("Welch PSD");
     let c = &run.columns;
     let mut figs = Figures {
-        out,
         requirements: scn.requirements,
-        sink,
         deferred: Vec::new(),
         files: vec!["scenario.toml".into()],
     };
@@ -714,10 +661,6 @@ fn analyse_into<L: Clone + Serialize>(
         files: std::mem::take(&mut figs.files),
     };
     let summary_json = serde_json::to_string_pretty(&summary)? + "\n";
-    if let Sink::Write(write) = sink {
-        write(&out.join("summary.json"), summary_json.as_bytes())
-            .context("writing summary.json")?;
-    }
     Ok((
         summary,
         Rendering {
@@ -732,7 +675,7 @@ fn lateral_drag<L, S>(
     scn: &Setup<'_>,
     run: &Run<'_, L>,
     skip: usize,
-    figs: &mut Figures<'_>,
+    figs: &mut Figures,
     spectrum: &mut S,
     hours: &[f64],
     decim: usize,

@@ -107,6 +107,7 @@ impl Gravity {
         r_ef: &Vector3<f64>,
     ) -> Vector3<f64> {
         if stages == GravityStages::Every {
+            memo.evaluations = memo.evaluations.wrapping_add(1);
             return self.accel_ef(r_ef);
         }
         let low = self.central_j2_ef(r_ef);
@@ -158,8 +159,8 @@ impl Gravity {
                 }
             }
             // Stage 4, between the evaluations `boundary_every` apart: the cubic through the
-            // last four of them.
-            3 if predicting && memo.boundary_every > 1 => {
+            // last four of them (at 1, every step evaluates).
+            3 if predicting => {
                 memo.since_sparse += 1;
                 if memo.sparse_len >= 4 && memo.since_sparse < memo.boundary_every {
                     beyond(

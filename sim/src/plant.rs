@@ -72,8 +72,7 @@ where
     #[inline]
     fn extrapolate(&self, t: f64) -> T {
         let [t0, t1, t2] = self.t;
-        let [v0, v1, v2] = &self.v;
-        let (v0, v1, v2) = (*v0, *v1, *v2);
+        let [v0, v1, v2] = self.v;
         if self.order == 2 {
             // Lagrange's parabola through the three samples.
             let (a, b, c) = (t - t0, t - t1, t - t2);
@@ -937,12 +936,7 @@ impl Plant {
                 self.loads(stage, ts + stage.offset, st, &inp, inv_sub, &mut means)
             });
         }
-        self.cost.gravity_calls = match self.gravity_stages {
-            GravityStages::Every => 4 * self.substeps,
-            GravityStages::Reuse | GravityStages::Predicted => {
-                self.gravity_memo.evaluations.wrapping_sub(evaluations)
-            }
-        };
+        self.cost.gravity_calls = self.gravity_memo.evaluations.wrapping_sub(evaluations);
         self.frame += 1;
         let w_dot = (self.state.w - w0) / FRAME_PERIOD_S;
         self.sample(&means, &w_dot, ita, mta, true)
@@ -1029,10 +1023,8 @@ impl Plant {
         let wind = self.wind_at(t, &s.r);
         let wind_ne = match wind {
             Some(w) => {
-                let (n, e) = north_east_of(lat_sin_cos, &r_ef).unwrap_or_else(|| {
-                    let (sl, cl) = longitude.sin_cos();
-                    north_east_sin_cos(lat.sin_cos(), (sl, cl))
-                });
+                let (n, e) =
+                    north_east_of(lat_sin_cos, &r_ef).unwrap_or_else(|| north_east(lat, longitude));
                 let w_ef = self.earth_rotation(t).transpose() * w;
                 [w_ef.dot(&n), w_ef.dot(&e)]
             }
